@@ -1,0 +1,1 @@
+"""symjax: joint discovery of object and action symbols, in JAX/MJX."""

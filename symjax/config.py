@@ -1,0 +1,97 @@
+"""Frozen dataclass configs, one tree, with the `debug` / `quick` / `paper` presets."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+SEEN_OBJECTS = ("ball", "cube", "block_x", "block_y", "block_z")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """World, exploration primitives and recording."""
+
+    T: int = 50  # control points per primitive (one number for the whole pipeline)
+    duration_s: float = 5.0  # one primitive, physics time
+    timestep: float = 0.002  # must equal the MJCF's <option timestep>
+    workspace_x: tuple[float, float] = (0.50, 0.80)  # initial object positions (m)
+    workspace_y: tuple[float, float] = (-0.20, 0.20)
+    distance: float = 0.20  # push / carry distance (m)
+    lift_range: tuple[float, float] = (0.05, 0.20)
+    ik_iters: int = 30
+    contact_threshold: float = 0.5  # N on a pad's inner face that counts as contact
+    depth_size: int = 64
+    camera_height: float = 0.5  # m above the table, looking down at the object
+    camera_fovy: float = 30.0  # degrees: a 27 cm square of table at 0.5 m
+
+    @property
+    def n_sub(self) -> int:
+        """Physics steps per control interval."""
+        return max(1, round(self.duration_s / (self.T * self.timestep)))
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+    """Random exploration: which objects, how many interactions, how they are batched and sharded."""
+
+    objects: tuple[str, ...] = SEEN_OBJECTS
+    per_object: int = 200
+    batch: int = 100  # interactions per physics call (raise on a GPU)
+    shard_size: int = 100  # rows per shard; a shard never mixes objects
+    seed: int = 0
+    backend: str = "auto"  # auto | cpu | mjx
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    preset: str = "quick"
+    sim: SimConfig = SimConfig()
+    collect: CollectConfig = CollectConfig()
+
+    def to_dict(self) -> dict[str, Any]:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+def _debug() -> Config:
+    return Config(
+        preset="debug",
+        collect=CollectConfig(objects=("cube", "block_x"), per_object=8, batch=8, shard_size=4),
+    )
+
+
+def _quick() -> Config:
+    return Config(preset="quick")
+
+
+def _paper() -> Config:
+    return Config(preset="paper", collect=CollectConfig(per_object=1000, batch=1000, shard_size=500))
+
+
+PRESETS = {"debug": _debug, "quick": _quick, "paper": _paper}
+
+
+def get_config(preset: str) -> Config:
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}: choose one of {', '.join(PRESETS)}")
+    return PRESETS[preset]()
+
+
+def from_dict(d: dict[str, Any]) -> Config:
+    """Inverse of Config.to_dict (lists become tuples)."""
+
+    def build(cls, values):
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            if f.name not in values:
+                continue
+            v = values[f.name]
+            if dataclasses.is_dataclass(f.default):
+                v = build(type(f.default), v)
+            elif isinstance(v, list):
+                v = tuple(v)
+            kwargs[f.name] = v
+        return cls(**kwargs)
+
+    return build(Config, d)

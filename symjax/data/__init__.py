@@ -1,0 +1,1 @@
+"""Interaction datasets: shards, manifest, loading and statistics."""
