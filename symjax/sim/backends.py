@@ -122,23 +122,18 @@ class MjxEngine:
 
         def one(qpos, ctrl):  # single scene: qpos [nq], ctrl [T, 7]
             steps = expand_ctrl(ctrl, n_sub, xp=jnp).reshape(ctrl.shape[0], n_sub, -1)
-            dx = mjx.forward(mx, dx0.replace(qpos=qpos))
 
             def substep(dx, u):
                 return mjx.step(mx, dx.replace(ctrl=u)), None
 
             def point(dx, us):
-                dx, _ = jax.lax.scan(substep, dx, us[:-1])
-                last = mjx.step(mx, dx.replace(ctrl=us[-1]))
-                return last, dx_sensor(mx, last, dx, us[-1])
+                dx, _ = jax.lax.scan(substep, dx, us)
+                # like mujoco.rollout: the sensordata computed inside the last step (its
+                # pre-integration state), which mjx.step leaves on the returned data
+                return dx, dx.sensordata
 
-            dx, sens = jax.lax.scan(point, dx, steps)
+            dx, sens = jax.lax.scan(point, dx0.replace(qpos=qpos), steps)
             return sens, dx.qpos, dx.qvel
-
-        def dx_sensor(mx, after, before, u):
-            # mujoco.rollout records the sensordata computed inside the step (pre-integration state);
-            # mjx.step leaves that same array on the returned data.
-            return after.sensordata
 
         self._fn = jax.jit(jax.vmap(one))
 

@@ -87,14 +87,29 @@ def primitive_ctrl(
     lift_range: tuple[float, float] = (0.05, 0.20),
     ik_iters: int = 30,
 ) -> tuple[jax.Array, jax.Array]:
-    """One exploration interaction. obj_pos [3] (resting), half_extent [3], primitive in {0, 1, 2}.
-
-    Returns ctrl [T, 7] (6 joint targets rad, gripper half-opening m) and params [N_PARAMS].
-    The direction is uniform on [0, 2 pi); the lift height uniform on lift_range.
-    """
+    """One random exploration interaction: direction uniform on [0, 2 pi), lift height uniform on
+    lift_range, then `primitive_trajectory`. Returns ctrl [T, 7] and params [N_PARAMS]."""
     k_dir, k_lift = jax.random.split(key)
     direction = jax.random.uniform(k_dir, (), minval=0.0, maxval=2 * jnp.pi)
     lift = jax.random.uniform(k_lift, (), minval=lift_range[0], maxval=lift_range[1])
+    return primitive_trajectory(obj_pos, half_extent, primitive, direction, lift, T, distance, ik_iters)
+
+
+def primitive_trajectory(
+    obj_pos: jax.Array,
+    half_extent: jax.Array,
+    primitive: jax.Array,
+    direction: jax.Array,
+    lift: jax.Array,
+    T: int,
+    distance: float = 0.20,
+    ik_iters: int = 30,
+) -> tuple[jax.Array, jax.Array]:
+    """The joint trajectory of one primitive. obj_pos [3] (resting), half_extent [3] (world, m),
+    primitive in {PUSH, PICK_X, PICK_Y}, direction (rad) of the push / carry, lift height (m).
+
+    Returns ctrl [T, 7] (6 joint targets rad, gripper half-opening m) and params [N_PARAMS].
+    """
     grasp_yaw = jnp.where(primitive == PICK_Y, jnp.pi / 2, 0.0)
     push_pos, push_yaw = push_keyframes(obj_pos, half_extent, direction, distance)
     pick_pos, pick_yaw = pick_keyframes(obj_pos, half_extent, direction, distance, lift, grasp_yaw)

@@ -1,0 +1,113 @@
+"""The `symjax` console script: thin argument handling over the stage functions."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from symjax.config import Config, get_config
+
+
+
+def _errors() -> tuple[type[Exception], ...]:
+    from symjax.data.dataset import DatasetError
+    from symjax.sim.backends import BackendError
+    from symjax.sim.objects import ObjectError
+    from symjax.sim.scene import SceneError
+
+    return (DatasetError, BackendError, ObjectError, SceneError, ValueError)
+
+
+def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
+    """Preset, then the common flags, then any `--section.field value` override (tyro)."""
+    import dataclasses
+
+    import tyro
+
+    cfg = get_config(args.preset)
+    collect = cfg.collect
+    if getattr(args, "backend", None):
+        collect = dataclasses.replace(collect, backend=args.backend)
+    if getattr(args, "objects", None):
+        collect = dataclasses.replace(collect, objects=tuple(args.objects))
+    cfg = dataclasses.replace(cfg, collect=collect)
+    if overrides:
+        cfg = tyro.cli(Config, default=cfg, args=overrides, prog=f"symjax {args.command}")
+    return cfg
+
+
+def _save_config(cfg: Config, out: Path, name: str = "config.json") -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / name).write_text(json.dumps(cfg.to_dict(), indent=1, sort_keys=True))
+
+
+def cmd_collect(args, cfg: Config) -> None:
+    from symjax.data.collect import collect
+
+    out = Path(args.out)
+    manifest = collect(cfg, out, progress=not args.quiet)
+    print(f"{manifest['rows']} interactions in {out} ({manifest['backend']} backend)")
+
+
+def cmd_bench(args, cfg: Config) -> None:
+    from symjax.bench import run_bench
+
+    res = run_bench(args.what, cfg, Path(args.out), machine=args.machine, batches=args.batches,
+                    backends=args.backends)
+    print(res["markdown"])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="symjax",
+        description="Object and action symbols from effect prediction (JAX/MJX). Any config field can "
+        "be overridden after the flags, e.g. --collect.per-object 50 --sim.T 40.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp, out_default):
+        sp.add_argument("--preset", default="quick", choices=["debug", "quick", "paper"])
+        sp.add_argument("--out", default=out_default)
+        sp.add_argument("--backend", choices=["auto", "cpu", "mjx"], default=None)
+        sp.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("collect", help="random exploration -> dataset shards (resumable)")
+    common(c, "data/quick")
+    c.add_argument("--objects", nargs="+", help="object names or MJCF paths (default: the five seen)")
+    c.set_defaults(func=cmd_collect)
+
+    b = sub.add_parser("bench", help="measure speed on this machine -> results/bench/<machine>.json")
+    common(b, "results/bench")
+    b.add_argument("what", choices=["collect", "all"])
+    b.add_argument("--machine", default=None, help="name for the JSON file (default: derived)")
+    b.add_argument("--batches", type=int, nargs="+", default=None)
+    b.add_argument("--backends", nargs="+", default=None, choices=["cpu", "mjx"])
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args, overrides = parser.parse_known_args(argv)
+    bad = [o for o in overrides if o.startswith("--") and "." not in o.split("=")[0]]
+    if bad:
+        parser.error(f"unrecognised arguments: {' '.join(bad)}")
+    try:
+        cfg = resolve_config(args, overrides)
+        args.func(args, cfg)
+        if args.command != "bench":
+            _save_config(cfg, Path(args.out), "config.json")
+    except _errors() as exc:
+        print(f"symjax {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"symjax {args.command}: interrupted; run the same command again to resume",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

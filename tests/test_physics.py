@@ -1,0 +1,107 @@
+"""The exploration primitives do what the paper says on the C MuJoCo backend (grasp affordances)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from symjax.data.stats import interaction_outcomes
+from symjax.sim.backends import BackendError, CpuEngine, expand_ctrl, simulate
+from symjax.sim.primitives import PICK_X, PICK_Y, PUSH, primitive_trajectory
+from symjax.sim.recorder import effects, readings
+from symjax.sim.scene import build_scene
+
+KEY_DIRS = np.array([0.3, 2.0, 3.6, 5.2])  # push / carry directions tried (rad)
+
+
+def run(name, primitive, sim_cfg, directions=KEY_DIRS, lift=0.12, xy=(0.65, 0.0)):
+    """One interaction per direction on the C backend -> (scene, readings, params [B, K])."""
+    scene = build_scene(name)
+    pos = jnp.array([xy[0], xy[1], scene.rest_z])
+    traj = jax.jit(jax.vmap(primitive_trajectory, in_axes=(None, None, None, 0, None, None)),
+                   static_argnums=5)
+    ctrl, params = traj(pos, jnp.asarray(scene.half_extent), primitive, jnp.asarray(directions),
+                        lift, sim_cfg.T)
+    ctrl, params = np.asarray(ctrl), np.asarray(params)
+    qpos = np.stack([scene.home_qpos(np.asarray(pos))] * len(ctrl))
+    roll = simulate(scene, qpos, ctrl, sim_cfg.n_sub, "cpu")
+    return scene, readings(scene, roll.sensordata, sim_cfg.contact_threshold), params
+
+
+def test_push_moves_the_cube_20cm_in_the_commanded_direction(sim_cfg):
+    _, rec, params = run("cube", PUSH, sim_cfg)
+    disp = rec["positions"][:, -1, :2] - rec["positions"][:, 0, :2]
+    dist = np.linalg.norm(disp, axis=1)
+    np.testing.assert_allclose(dist, 0.20, atol=0.03)
+    want = np.stack([np.cos(params[:, 0]), np.sin(params[:, 0])], 1)
+    cos = np.sum(disp / dist[:, None] * want, axis=1)
+    assert cos.min() > np.cos(np.deg2rad(10))
+    assert np.abs(rec["positions"][:, :, 2].max(1) - rec["positions"][:, 0, 2]).max() < 0.01
+
+
+@pytest.mark.parametrize(
+    "name, grasp, lifts",
+    [
+        ("cube", PICK_X, True), ("cube", PICK_Y, True),
+        ("ball", PICK_X, True), ("block_z", PICK_Y, True), ("block_z", PICK_X, True),
+        ("block_x", PICK_X, True), ("block_x", PICK_Y, False),
+        ("block_y", PICK_Y, True), ("block_y", PICK_X, False),
+    ],
+)
+def test_grasp_affordances(name, grasp, lifts, sim_cfg):
+    _, rec, params = run(name, grasp, sim_cfg, directions=KEY_DIRS[:2])
+    out = interaction_outcomes(rec["positions"])
+    assert out["lifted"].all() == lifts and out["lifted"].any() == lifts
+    if lifts:  # carried 20 cm and dropped there
+        np.testing.assert_allclose(out["displacement"], 0.20, atol=0.03)
+        rise = rec["positions"][:, :, 2].max(1) - rec["positions"][:, 0, 2]
+        np.testing.assert_allclose(rise, params[:, 1], atol=0.02)  # lifted to the sampled height
+    else:
+        assert (out["displacement"] < 0.03).all()
+
+
+def test_wrist_force_reads_the_held_weight_and_touch_only_while_gripping(sim_cfg):
+    scene, rec, _ = run("block_x", PICK_X, sim_cfg, directions=KEY_DIRS[:1])
+    z = rec["positions"][0, :, 2] - rec["positions"][0, 0, 2]
+    contact = rec["contact"][0, :, 0]
+    falling = np.append(np.diff(z) < -0.005, False)
+    held = (z > 0.04) & ~falling  # clearly in the air and not dropping
+    assert held.sum() >= 5
+    assert (contact[held] == 1.0).all()  # both pads on the object whenever it is in the air
+    assert (contact[:10] == 0).all() and contact[-1] == 0  # nothing at home or after the drop
+    # force along the tool axis: the gripper alone at home vs gripper + 0.15 kg block in the air
+    mass = scene.m.body_mass[scene.m.body("obj_block").id]
+    f_home = rec["force"][0, 1, 2]
+    f_held = np.median(rec["force"][0, held, 2])
+    assert f_held - f_home == pytest.approx(-9.81 * mass, abs=0.35)
+
+
+def test_effects_are_relative_to_the_first_control_point(sim_cfg):
+    _, rec, _ = run("cube", PUSH, sim_cfg, directions=KEY_DIRS[:1])
+    e = effects(rec)
+    assert e.shape == (1, sim_cfg.T, 7)
+    assert np.all(e[:, 0] == 0)
+    np.testing.assert_allclose(e[:, :, :3], rec["positions"] - rec["positions"][:, :1], atol=1e-6)
+
+
+def test_expand_ctrl_ramps_between_points_and_drives_both_fingers():
+    ctrl = np.zeros((3, 7), np.float32)
+    ctrl[1] = 1.0
+    ctrl[2, 6] = 0.05
+    steps = expand_ctrl(ctrl, 4)
+    assert steps.shape == (12, 8)
+    np.testing.assert_allclose(steps[:4, 0], 0.0)
+    np.testing.assert_allclose(steps[4:8, 0], [0.25, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(steps[:, 6], steps[:, 7])
+    np.testing.assert_allclose(np.asarray(expand_ctrl(jnp.asarray(ctrl), 4, xp=jnp)), steps)
+
+
+def test_engine_rejects_wrong_shapes(sim_cfg):
+    scene = build_scene("cube")
+    eng = CpuEngine(scene, sim_cfg.n_sub, nthread=1)
+    with pytest.raises(BackendError, match=r"ctrl must be \[B=1, T, 7\]"):
+        eng.run(scene.home_qpos([0.6, 0])[None], np.zeros((1, 5, 6)))
+    with pytest.raises(BackendError, match="qpos"):
+        eng.run(np.zeros((1, 3)), np.zeros((1, 5, 7)))
+    with pytest.raises(BackendError, match="NaN"):
+        eng.run(scene.home_qpos([0.6, 0])[None], np.full((1, 5, 7), np.nan))
