@@ -89,7 +89,8 @@ def to_markdown(res: dict) -> str:
 
 
 def run_bench(what: str, cfg: Config, out: Path, machine: str | None = None,
-              batches: list[int] | None = None, backends: list[str] | None = None) -> dict:
+              batches: list[int] | None = None, backends: list[str] | None = None,
+              dataset: bool = True) -> dict:
     import jax
 
     from symjax.sim.backends import resolve_backend
@@ -104,6 +105,7 @@ def run_bench(what: str, cfg: Config, out: Path, machine: str | None = None,
             "devices": [str(d) for d in jax.devices()], "preset": cfg.preset}
     if what in ("collect", "all"):
         res["collect"] = bench_collect(cfg, batches, backends)
+    if what in ("collect", "all") and dataset:
         res["dataset"] = bench_dataset(dataclasses.replace(
             cfg, collect=dataclasses.replace(cfg.collect, backend="mjx" if gpu else "cpu")))
     res["markdown"] = to_markdown(res)

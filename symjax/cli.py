@@ -55,7 +55,7 @@ def cmd_bench(args, cfg: Config) -> None:
     from symjax.bench import run_bench
 
     res = run_bench(args.what, cfg, Path(args.out), machine=args.machine, batches=args.batches,
-                    backends=args.backends)
+                    backends=args.backends, dataset=not args.sweep_only)
     print(res["markdown"])
 
 
@@ -84,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--machine", default=None, help="name for the JSON file (default: derived)")
     b.add_argument("--batches", type=int, nargs="+", default=None)
     b.add_argument("--backends", nargs="+", default=None, choices=["cpu", "mjx"])
+    b.add_argument("--sweep-only", action="store_true", help="skip timing the preset's dataset")
     b.set_defaults(func=cmd_bench)
     return p
 

@@ -101,19 +101,29 @@ class CpuEngine:
         self._pool.close()
 
 
+_MJX_FNS: dict = {}  # (id(scene), n_sub) -> (scene, jitted rollout): one compile per scene and shape
+
+
 class MjxEngine:
     """MJX (impl jax): jit(vmap(scan over control points(scan over substeps(mjx.step)))).
 
     The model is closed over as a constant (MJX_NOTES: 16x faster than passing it as an argument), and
-    one compiled function serves every batch of the same size.
+    one compiled function serves every engine and batch of the same scene and size.
     """
 
     def __init__(self, scene: Scene, n_sub: int):
+        self.scene, self.n_sub = scene, n_sub
+        key = (id(scene), n_sub)
+        if key not in _MJX_FNS:  # the scene is kept in the value so its id stays unique
+            _MJX_FNS[key] = (scene, self._build(scene, n_sub))
+        self._fn = _MJX_FNS[key][1]
+
+    @staticmethod
+    def _build(scene: Scene, n_sub: int):
         import jax
         import jax.numpy as jnp
         from mujoco import mjx
 
-        self.scene, self.n_sub = scene, n_sub
         try:
             mx = mjx.put_model(scene.m, impl="jax")
         except NotImplementedError as exc:
@@ -135,7 +145,7 @@ class MjxEngine:
             dx, sens = jax.lax.scan(point, dx0.replace(qpos=qpos), steps)
             return sens, dx.qpos, dx.qvel
 
-        self._fn = jax.jit(jax.vmap(one))
+        return jax.jit(jax.vmap(one))
 
     def run(self, qpos: np.ndarray, ctrl: np.ndarray) -> Rollout:
         _check(self.scene, np.asarray(qpos), np.asarray(ctrl))
