@@ -10,8 +10,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
-
 from symjax.config import Config
 
 
@@ -52,13 +50,22 @@ def bench_collect(cfg: Config, batches: list[int], backends: list[str], obj: str
                 engine.run(plan["qpos0"], plan["ctrl"])
             dt = (time.perf_counter() - t0) / reps
             engine.close()
-            rows.append({"batch": b, "seconds": dt, "steps_per_s": b * steps_per / dt,
-                         "interactions_per_s": b / dt,
-                         "compile_s": max(first - dt, 0.0) if backend == "mjx" else 0.0})
+            rows.append(
+                {
+                    "batch": b,
+                    "seconds": dt,
+                    "steps_per_s": b * steps_per / dt,
+                    "interactions_per_s": b / dt,
+                    "compile_s": max(first - dt, 0.0) if backend == "mjx" else 0.0,
+                }
+            )
         best = max(rows, key=lambda r: r["interactions_per_s"])
-        out[backend] = {"steps_per_s": best["steps_per_s"],
-                        "interactions_per_s": best["interactions_per_s"], "batch": best["batch"],
-                        "sweep": rows}
+        out[backend] = {
+            "steps_per_s": best["steps_per_s"],
+            "interactions_per_s": best["interactions_per_s"],
+            "batch": best["batch"],
+            "sweep": rows,
+        }
     return out
 
 
@@ -69,28 +76,46 @@ def bench_dataset(cfg: Config) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         manifest = collect(cfg, Path(tmp) / "ds", progress=False)
-        return {"preset": cfg.preset, "rows": manifest["rows"], "backend": manifest["backend"],
-                "seconds": time.perf_counter() - t0}
+        return {
+            "preset": cfg.preset,
+            "rows": manifest["rows"],
+            "backend": manifest["backend"],
+            "seconds": time.perf_counter() - t0,
+        }
 
 
 def to_markdown(res: dict) -> str:
-    lines = [f"### collect on {res['machine']}", "",
-             "| backend | batch | physics steps/s | interactions/s | compile s |",
-             "| --- | ---: | ---: | ---: | ---: |"]
+    lines = [
+        f"### collect on {res['machine']}",
+        "",
+        "| backend | batch | physics steps/s | interactions/s | compile s |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
     for backend, r in res.get("collect", {}).items():
         for row in r["sweep"]:
-            lines.append(f"| {backend} | {row['batch']} | {row['steps_per_s']:,.0f} | "
-                         f"{row['interactions_per_s']:,.1f} | {row['compile_s']:.1f} |")
+            lines.append(
+                f"| {backend} | {row['batch']} | {row['steps_per_s']:,.0f} | "
+                f"{row['interactions_per_s']:,.1f} | {row['compile_s']:.1f} |"
+            )
     if "dataset" in res:
         d = res["dataset"]
-        lines += ["", f"`{d['preset']}` dataset: {d['rows']} interactions in {d['seconds']:.1f} s "
-                  f"({d['backend']} backend)"]
+        lines += [
+            "",
+            f"`{d['preset']}` dataset: {d['rows']} interactions in {d['seconds']:.1f} s "
+            f"({d['backend']} backend)",
+        ]
     return "\n".join(lines)
 
 
-def run_bench(what: str, cfg: Config, out: Path, machine: str | None = None,
-              batches: list[int] | None = None, backends: list[str] | None = None,
-              dataset: bool = True) -> dict:
+def run_bench(
+    what: str,
+    cfg: Config,
+    out: Path,
+    machine: str | None = None,
+    batches: list[int] | None = None,
+    backends: list[str] | None = None,
+    dataset: bool = True,
+) -> dict:
     import jax
 
     from symjax.sim.backends import resolve_backend
@@ -101,13 +126,21 @@ def run_bench(what: str, cfg: Config, out: Path, machine: str | None = None,
     batches = batches or ([64, 256, 1024, 4096, 8192] if gpu else [16, 64, 256])
     path = out / f"{machine}.json"
     res = json.loads(path.read_text()) if path.exists() else {}
-    res |= {"machine": machine, "platform": platform.platform(), "cpus": os.cpu_count(),
-            "devices": [str(d) for d in jax.devices()], "preset": cfg.preset}
+    res |= {
+        "machine": machine,
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "devices": [str(d) for d in jax.devices()],
+        "preset": cfg.preset,
+    }
     if what in ("collect", "all"):
         res["collect"] = bench_collect(cfg, batches, backends)
     if what in ("collect", "all") and dataset:
-        res["dataset"] = bench_dataset(dataclasses.replace(
-            cfg, collect=dataclasses.replace(cfg.collect, backend="mjx" if gpu else "cpu")))
+        res["dataset"] = bench_dataset(
+            dataclasses.replace(
+                cfg, collect=dataclasses.replace(cfg.collect, backend="mjx" if gpu else "cpu")
+            )
+        )
     res["markdown"] = to_markdown(res)
     out.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")

@@ -10,7 +10,6 @@ from pathlib import Path
 from symjax.config import Config, get_config
 
 
-
 def _errors() -> tuple[type[Exception], ...]:
     from symjax.data.dataset import DatasetError
     from symjax.sim.backends import BackendError
@@ -54,8 +53,15 @@ def cmd_collect(args, cfg: Config) -> None:
 def cmd_bench(args, cfg: Config) -> None:
     from symjax.bench import run_bench
 
-    res = run_bench(args.what, cfg, Path(args.out), machine=args.machine, batches=args.batches,
-                    backends=args.backends, dataset=not args.sweep_only)
+    res = run_bench(
+        args.what,
+        cfg,
+        Path(args.out),
+        machine=args.machine,
+        batches=args.batches,
+        backends=args.backends,
+        dataset=not args.sweep_only,
+    )
     print(res["markdown"])
 
 
@@ -75,10 +81,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("collect", help="random exploration -> dataset shards (resumable)")
     common(c, "data/quick")
-    c.add_argument("--objects", nargs="+", help="object names or MJCF paths (default: the five seen)")
+    c.add_argument(
+        "--objects", nargs="+", help="object names or MJCF paths (default: the five seen)"
+    )
     c.set_defaults(func=cmd_collect)
 
-    b = sub.add_parser("bench", help="measure speed on this machine -> results/bench/<machine>.json")
+    b = sub.add_parser(
+        "bench", help="measure speed on this machine -> results/bench/<machine>.json"
+    )
     common(b, "results/bench")
     b.add_argument("what", choices=["collect", "all"])
     b.add_argument("--machine", default=None, help="name for the JSON file (default: derived)")
@@ -104,8 +114,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"symjax {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"symjax {args.command}: interrupted; run the same command again to resume",
-              file=sys.stderr)
+        print(
+            f"symjax {args.command}: interrupted; run the same command again to resume",
+            file=sys.stderr,
+        )
         return 130
     return 0
 

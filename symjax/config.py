@@ -66,7 +66,9 @@ def _quick() -> Config:
 
 
 def _paper() -> Config:
-    return Config(preset="paper", collect=CollectConfig(per_object=1000, batch=1000, shard_size=1000))
+    return Config(
+        preset="paper", collect=CollectConfig(per_object=1000, batch=1000, shard_size=1000)
+    )
 
 
 PRESETS = {"debug": _debug, "quick": _quick, "paper": _paper}

@@ -109,8 +109,22 @@ def test_shards_never_mix_objects(small_cfg):
 
 
 def test_cli_collect_and_bad_object(tmp_path, capsys):
-    rc = main(["collect", "--preset", "debug", "--backend", "cpu", "--quiet", "--out",
-               str(tmp_path / "c"), "--objects", "cube", "--collect.per-object", "2"])
+    rc = main(
+        [
+            "collect",
+            "--preset",
+            "debug",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--out",
+            str(tmp_path / "c"),
+            "--objects",
+            "cube",
+            "--collect.per-object",
+            "2",
+        ]
+    )
     assert rc == 0
     assert load_dataset(tmp_path / "c").n == 2
     assert json.loads((tmp_path / "c" / "config.json").read_text())["collect"]["per_object"] == 2

@@ -40,5 +40,7 @@ def test_mjx_ray_depth_equals_c(sim_cfg):
     want = depth_image(scene, d, centre, sim_cfg.camera_height, 16, sim_cfg.camera_fovy)
     mx = mjx.put_model(scene.m, impl="jax")
     dx = mjx.kinematics(mx, mjx.put_data(scene.m, d, impl="jax"))
-    got = np.asarray(depth_image_mjx(mx, dx, centre, sim_cfg.camera_height, 16, sim_cfg.camera_fovy))
+    got = np.asarray(
+        depth_image_mjx(mx, dx, centre, sim_cfg.camera_height, 16, sim_cfg.camera_fovy)
+    )
     np.testing.assert_allclose(got, want, atol=1e-4)

@@ -23,7 +23,9 @@ def test_mjcf_fk_equals_dh_fk():
             pose = np.asarray(fk(jnp.asarray(q, jnp.float64)))
             p_tcp, _ = tcp(jnp.asarray(q, jnp.float64))
         np.testing.assert_allclose(d.xpos[m.body("flange").id], pose[:3, 3], atol=1e-6)
-        np.testing.assert_allclose(d.xmat[m.body("flange").id].reshape(3, 3), pose[:3, :3], atol=1e-6)
+        np.testing.assert_allclose(
+            d.xmat[m.body("flange").id].reshape(3, 3), pose[:3, :3], atol=1e-6
+        )
         np.testing.assert_allclose(d.site_xpos[m.site("tcp").id], np.asarray(p_tcp), atol=1e-6)
 
 
@@ -31,7 +33,9 @@ def test_ik_reaches_tool_poses_over_the_workspace():
     solve = jax.jit(jax.vmap(solve_ik, in_axes=(None, 0, 0)))
     rng = np.random.default_rng(1)
     n = 64
-    pos = np.stack([rng.uniform(0.3, 1.0, n), rng.uniform(-0.45, 0.45, n), rng.uniform(0.05, 0.4, n)], 1)
+    pos = np.stack(
+        [rng.uniform(0.3, 1.0, n), rng.uniform(-0.45, 0.45, n), rng.uniform(0.05, 0.4, n)], 1
+    )
     yaw = rng.uniform(-np.pi / 2, np.pi / 2, n)
     rot = jax.vmap(tool_down_rotation)(jnp.asarray(yaw))
     q, res = solve(jnp.asarray(Q_HOME), jnp.asarray(pos, jnp.float32), rot)

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import pick
+
 from symjax.sim.backends import CpuEngine, MjxEngine
 from symjax.sim.explore import plan_interactions, row_seeds
 from symjax.sim.primitives import PICK_X, PUSH

@@ -18,10 +18,12 @@ def run(name, primitive, sim_cfg, directions=KEY_DIRS, lift=0.12, xy=(0.65, 0.0)
     """One interaction per direction on the C backend -> (scene, readings, params [B, K])."""
     scene = build_scene(name)
     pos = jnp.array([xy[0], xy[1], scene.rest_z])
-    traj = jax.jit(jax.vmap(primitive_trajectory, in_axes=(None, None, None, 0, None, None)),
-                   static_argnums=5)
-    ctrl, params = traj(pos, jnp.asarray(scene.half_extent), primitive, jnp.asarray(directions),
-                        lift, sim_cfg.T)
+    traj = jax.jit(
+        jax.vmap(primitive_trajectory, in_axes=(None, None, None, 0, None, None)), static_argnums=5
+    )
+    ctrl, params = traj(
+        pos, jnp.asarray(scene.half_extent), primitive, jnp.asarray(directions), lift, sim_cfg.T
+    )
     ctrl, params = np.asarray(ctrl), np.asarray(params)
     qpos = np.stack([scene.home_qpos(np.asarray(pos))] * len(ctrl))
     roll = simulate(scene, qpos, ctrl, sim_cfg.n_sub, "cpu")
@@ -42,10 +44,15 @@ def test_push_moves_the_cube_20cm_in_the_commanded_direction(sim_cfg):
 @pytest.mark.parametrize(
     "name, grasp, lifts",
     [
-        ("cube", PICK_X, True), ("cube", PICK_Y, True),
-        ("ball", PICK_X, True), ("block_z", PICK_Y, True), ("block_z", PICK_X, True),
-        ("block_x", PICK_X, True), ("block_x", PICK_Y, False),
-        ("block_y", PICK_Y, True), ("block_y", PICK_X, False),
+        ("cube", PICK_X, True),
+        ("cube", PICK_Y, True),
+        ("ball", PICK_X, True),
+        ("block_z", PICK_Y, True),
+        ("block_z", PICK_X, True),
+        ("block_x", PICK_X, True),
+        ("block_x", PICK_Y, False),
+        ("block_y", PICK_Y, True),
+        ("block_y", PICK_X, False),
     ],
 )
 def test_grasp_affordances(name, grasp, lifts, sim_cfg):

@@ -53,7 +53,10 @@ def _write(tmp_path, body: str, name="thing.xml"):
 
 
 def test_user_object_by_path(tmp_path):
-    path = _write(tmp_path, '<body name="puck"><freejoint/><geom type="box" size="0.03 0.03 0.01" mass="0.1"/></body>')
+    path = _write(
+        tmp_path,
+        '<body name="puck"><freejoint/><geom type="box" size="0.03 0.03 0.01" mass="0.1"/></body>',
+    )
     scene = build_scene(str(path))
     assert scene.name == "thing"
     assert scene.rest_z == pytest.approx(0.01)
@@ -64,10 +67,16 @@ def test_user_object_by_path(tmp_path):
     "body, rule",
     [
         ('<body><geom type="box" size="0.03 0.03 0.01" mass="0.1"/></body>', "freejoint"),
-        ('<body><freejoint/><geom type="cylinder" size="0.03 0.03" mass="0.1"/></body>', "cylinder"),
+        (
+            '<body><freejoint/><geom type="cylinder" size="0.03 0.03" mass="0.1"/></body>',
+            "cylinder",
+        ),
         ('<body><freejoint/><geom type="box" size="0.03 0.03 0.01"/></body>', "mass"),
-        ('<body><freejoint/><geom type="sphere" size="0.03" mass="1"/></body><body><freejoint/>'
-         '<geom type="sphere" size="0.03" mass="1"/></body>', "exactly one body"),
+        (
+            '<body><freejoint/><geom type="sphere" size="0.03" mass="1"/></body><body><freejoint/>'
+            '<geom type="sphere" size="0.03" mass="1"/></body>',
+            "exactly one body",
+        ),
     ],
 )
 def test_user_object_rules(tmp_path, body, rule):

@@ -22,8 +22,12 @@ def software_versions() -> dict[str, str]:
     import jax
     import mujoco
 
-    out = {"python": platform.python_version(), "numpy": np.__version__, "mujoco": mujoco.__version__,
-           "jax": jax.__version__}
+    out = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "jax": jax.__version__,
+    }
     try:
         from importlib.metadata import version
 
@@ -52,23 +56,40 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
             check_mjx(s)
     writer = DatasetWriter(
         out,
-        {"config": cfg.to_dict(), "backend": backend, "objects": [s.name for s in scenes],
-         "T": cfg.sim.T, "K": N_PARAMS, "software": software_versions()},
+        {
+            "config": cfg.to_dict(),
+            "backend": backend,
+            "objects": [s.name for s in scenes],
+            "T": cfg.sim.T,
+            "K": N_PARAMS,
+            "software": software_versions(),
+        },
     )
     plan = shard_plan(cfg)
     done = writer.done()
     todo = [p for p in plan if p[0] not in done]
     total = sum(hi - lo for _, _, lo, hi in plan)
-    bar = tqdm(total=total, initial=total - sum(hi - lo for _, _, lo, hi in todo), unit="int",
-               desc=f"collect [{backend}]", disable=not progress)
+    bar = tqdm(
+        total=total,
+        initial=total - sum(hi - lo for _, _, lo, hi in todo),
+        unit="int",
+        desc=f"collect [{backend}]",
+        disable=not progress,
+    )
     t0, engines = time.perf_counter(), {}
     try:
         for index, j, lo, hi in todo:
             scene = scenes[j]
             if j not in engines:
                 engines[j] = make_engine(scene, cfg.sim.n_sub, backend)
-            rows = explore(scene, engines[j], cfg.sim, row_seeds(cfg.collect.seed, j, lo, hi),
-                           cfg.collect.batch, on_batch=bar.update)
+            rows = explore(
+                scene,
+                engines[j],
+                cfg.sim,
+                row_seeds(cfg.collect.seed, j, lo, hi),
+                cfg.collect.batch,
+                on_batch=bar.update,
+            )
             rows["object"] = np.full(hi - lo, j, np.int32)
             writer.write_shard(index, rows)
     finally:
@@ -77,8 +98,12 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
             e.close()
     ds = load_dataset(out, require_complete=False)
     stats = dataset_stats(ds.arrays, ds.objects)
-    extra = {"stats": stats, "counts": stats["counts_per_object"], "rows": ds.n,
-             "collect_seconds": round(time.perf_counter() - t0, 3)}
+    extra = {
+        "stats": stats,
+        "counts": stats["counts_per_object"],
+        "rows": ds.n,
+        "collect_seconds": round(time.perf_counter() - t0, 3),
+    }
     manifest = writer.finalize(extra)
     if progress:
         print(format_stats(stats))

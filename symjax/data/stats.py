@@ -49,7 +49,9 @@ def dataset_stats(arrays: dict[str, np.ndarray], objects: list[str]) -> dict:
 
 def format_stats(stats: dict) -> str:
     """A plain-text table of dataset_stats for the terminal and the README."""
-    lines = [f"{'object':<12}{'primitive':<15}{'n':>5}{'lifted':>8}{'displaced':>10}{'mean disp cm':>14}"]
+    lines = [
+        f"{'object':<12}{'primitive':<15}{'n':>5}{'lifted':>8}{'displaced':>10}{'mean disp cm':>14}"
+    ]
     for obj, rows in stats["per_object"].items():
         for prim, r in rows.items():
             if r["n"]:

@@ -95,7 +95,9 @@ class CpuEngine:
         )
         at_points = sens[:, self.n_sub - 1 :: self.n_sub]
         last = state[:, -1]
-        return Rollout(at_points, last[:, 1 : 1 + m.nq].copy(), last[:, 1 + m.nq : 1 + m.nq + m.nv].copy())
+        return Rollout(
+            at_points, last[:, 1 : 1 + m.nq].copy(), last[:, 1 + m.nq : 1 + m.nq + m.nv].copy()
+        )
 
     def close(self) -> None:
         self._pool.close()

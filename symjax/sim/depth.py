@@ -35,14 +35,26 @@ def depth_image(
     geomid = np.zeros(len(dirs), np.int32)
     dist = np.zeros(len(dirs), np.float64)
     mujoco.mj_multiRay(
-        scene.m, d, pnt, dirs.reshape(-1), np.array(GEOMGROUP, np.uint8), 1, -1, geomid, dist,
-        None, len(dirs), 10.0,
+        scene.m,
+        d,
+        pnt,
+        dirs.reshape(-1),
+        np.array(GEOMGROUP, np.uint8),
+        1,
+        -1,
+        geomid,
+        dist,
+        None,
+        len(dirs),
+        10.0,
     )
     depth = np.where(dist >= 0, dist * -dirs[:, 2], height + 1.0)
     return depth.reshape(size, size).astype(np.float32)
 
 
-def depth_images(scene: Scene, qpos: np.ndarray, height: float, size: int, fovy: float) -> np.ndarray:
+def depth_images(
+    scene: Scene, qpos: np.ndarray, height: float, size: int, fovy: float
+) -> np.ndarray:
     """Depth images [B, size, size] for the object positions in qpos [B, nq]."""
     d = mujoco.MjData(scene.m)
     out = np.empty((len(qpos), size, size), np.float32)

@@ -60,8 +60,13 @@ def plan_interactions(scene: Scene, cfg: SimConfig, seeds: np.ndarray) -> dict[s
     pos, ctrl = np.asarray(pos, np.float32), np.asarray(ctrl, np.float32)
     qpos0 = np.stack([scene.home_qpos(p) for p in pos])
     assert params.shape[-1] == N_PARAMS
-    return {"init_pos": pos, "primitive": np.asarray(prim, np.int32), "ctrl": ctrl,
-            "params": np.asarray(params, np.float32), "qpos0": qpos0}
+    return {
+        "init_pos": pos,
+        "primitive": np.asarray(prim, np.int32),
+        "ctrl": ctrl,
+        "params": np.asarray(params, np.float32),
+        "qpos0": qpos0,
+    }
 
 
 def explore(scene: Scene, engine, cfg: SimConfig, seeds: np.ndarray, batch: int, on_batch=None):

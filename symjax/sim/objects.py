@@ -78,15 +78,17 @@ def load_object_spec(path: Path) -> mujoco.MjSpec:
         raise ObjectError(f"malformed MJCF in {path}: {exc}") from None
     bodies = list(spec.worldbody.bodies)
     if len(bodies) != 1:
-        raise ObjectError(
-            f"{path}: the worldbody must hold exactly one body, found {len(bodies)}"
-        )
+        raise ObjectError(f"{path}: the worldbody must hold exactly one body, found {len(bodies)}")
     body = bodies[0]
     if [g for g in spec.worldbody.geoms]:
-        raise ObjectError(f"{path}: geoms directly in the worldbody are not allowed; put them in the body")
+        raise ObjectError(
+            f"{path}: geoms directly in the worldbody are not allowed; put them in the body"
+        )
     free = [j for j in body.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
     if len(free) != 1 or len(list(body.joints)) != 1:
-        raise ObjectError(f"{path}: body {body.name!r} needs exactly one <freejoint/> and no other joint")
+        raise ObjectError(
+            f"{path}: body {body.name!r} needs exactly one <freejoint/> and no other joint"
+        )
     if list(body.bodies):
         raise ObjectError(f"{path}: body {body.name!r} must not have child bodies")
     geoms = list(body.geoms)
@@ -100,7 +102,9 @@ def load_object_spec(path: Path) -> mujoco.MjSpec:
                 "use sphere, capsule, box or a convex mesh"
             )
         if not (np.isfinite(g.mass) and g.mass > 0) and not body.explicitinertial:
-            raise ObjectError(f"{path}: every geom needs mass=\"...\" (geom {g.name or '#'} has none)")
+            raise ObjectError(
+                f'{path}: every geom needs mass="..." (geom {g.name or "#"} has none)'
+            )
     if not body.name:
         body.name = path.stem
     return spec

@@ -23,7 +23,9 @@ _PICK_CLOCK = jnp.array([0, 2, 10, 14, 19, 23, 29, 39, 42, 47, 49]) / 49
 _PUSH_GRIP = (jnp.array([0, 2, 6, 49]) / 49, jnp.array([GRIPPER_OPEN, GRIPPER_OPEN, 0.0, 0.0]))
 _PICK_GRIP = (
     jnp.array([0, 19, 23, 39, 42, 49]) / 49,
-    jnp.array([GRIPPER_OPEN, GRIPPER_OPEN, GRIPPER_CLOSED, GRIPPER_CLOSED, GRIPPER_OPEN, GRIPPER_OPEN]),
+    jnp.array(
+        [GRIPPER_OPEN, GRIPPER_OPEN, GRIPPER_CLOSED, GRIPPER_CLOSED, GRIPPER_OPEN, GRIPPER_OPEN]
+    ),
 )
 
 
@@ -52,9 +54,19 @@ def push_keyframes(p: jax.Array, half: jax.Array, direction: jax.Array, distance
     z = lambda xy, h: jnp.array([xy[0], xy[1], h])  # noqa: E731
     mid = 0.5 * (start + end)
     pos = jnp.stack(
-        [home, home, z(start, 0.15), z(start, PUSH_HEIGHT), z(mid, PUSH_HEIGHT), z(end, PUSH_HEIGHT),
-         z(end, 0.12), z(end, SAFE_HEIGHT), z(end, SAFE_HEIGHT), z(end, SAFE_HEIGHT),
-         z(end, SAFE_HEIGHT)]
+        [
+            home,
+            home,
+            z(start, 0.15),
+            z(start, PUSH_HEIGHT),
+            z(mid, PUSH_HEIGHT),
+            z(end, PUSH_HEIGHT),
+            z(end, 0.12),
+            z(end, SAFE_HEIGHT),
+            z(end, SAFE_HEIGHT),
+            z(end, SAFE_HEIGHT),
+            z(end, SAFE_HEIGHT),
+        ]
     )
     yaw = wrap_half_pi(direction)  # pad face (tool x) along the push direction
     yaws = jnp.array([0.0, 0.0] + [1.0] * 9) * yaw
@@ -65,13 +77,25 @@ def pick_keyframes(p, half, direction, distance: float, lift, grasp_yaw):
     """Tool keyframes for grasp at the object, lift by `lift`, carry `distance` along `direction`, drop."""
     home, _ = tcp_pose(jnp.array(Q_HOME))
     u = jnp.array([jnp.cos(direction), jnp.sin(direction), 0.0])
-    zg = jnp.maximum(0.05, 2.0 * half[2] - 0.04)  # pad centre 4 cm below the top, pads off the table
+    zg = jnp.maximum(
+        0.05, 2.0 * half[2] - 0.04
+    )  # pad centre 4 cm below the top, pads off the table
     at = lambda xy, h: jnp.array([xy[0], xy[1], h])  # noqa: E731
     goal = p + distance * u
     pos = jnp.stack(
-        [home, home, at(p - 0.08 * u, zg + 0.12), at(p, zg + 0.08), at(p, zg), at(p, zg),
-         at(p, zg + lift), at(goal, zg + lift), at(goal, zg + lift), at(goal, SAFE_HEIGHT + 0.05),
-         at(goal, SAFE_HEIGHT + 0.05)]
+        [
+            home,
+            home,
+            at(p - 0.08 * u, zg + 0.12),
+            at(p, zg + 0.08),
+            at(p, zg),
+            at(p, zg),
+            at(p, zg + lift),
+            at(goal, zg + lift),
+            at(goal, zg + lift),
+            at(goal, SAFE_HEIGHT + 0.05),
+            at(goal, SAFE_HEIGHT + 0.05),
+        ]
     )
     yaws = jnp.array([0.0, 0.0] + [1.0] * 9) * grasp_yaw
     return pos, yaws
@@ -92,7 +116,9 @@ def primitive_ctrl(
     k_dir, k_lift = jax.random.split(key)
     direction = jax.random.uniform(k_dir, (), minval=0.0, maxval=2 * jnp.pi)
     lift = jax.random.uniform(k_lift, (), minval=lift_range[0], maxval=lift_range[1])
-    return primitive_trajectory(obj_pos, half_extent, primitive, direction, lift, T, distance, ik_iters)
+    return primitive_trajectory(
+        obj_pos, half_extent, primitive, direction, lift, T, distance, ik_iters
+    )
 
 
 def primitive_trajectory(
@@ -116,10 +142,14 @@ def primitive_trajectory(
     is_push = primitive == PUSH
     clock = jnp.linspace(0.0, 1.0, T)
     pos = jnp.where(
-        is_push, smooth_interp(clock, _PUSH_CLOCK, push_pos), smooth_interp(clock, _PICK_CLOCK, pick_pos)
+        is_push,
+        smooth_interp(clock, _PUSH_CLOCK, push_pos),
+        smooth_interp(clock, _PICK_CLOCK, pick_pos),
     )
     yaw = jnp.where(
-        is_push, smooth_interp(clock, _PUSH_CLOCK, push_yaw), smooth_interp(clock, _PICK_CLOCK, pick_yaw)
+        is_push,
+        smooth_interp(clock, _PUSH_CLOCK, push_yaw),
+        smooth_interp(clock, _PICK_CLOCK, pick_yaw),
     )
     grip = jnp.where(is_push, smooth_interp(clock, *_PUSH_GRIP), smooth_interp(clock, *_PICK_GRIP))
     q, residual = track_ik(jnp.array(Q_HOME), pos, yaw, iters=ik_iters)
@@ -137,7 +167,9 @@ def epilogue_ctrl(q_last: jax.Array, n: int, lift: float = 0.15, ik_iters: int =
     clock = jnp.linspace(0.0, 1.0, n)
     times = jnp.array([0.0, 0.25, 0.7, 1.0])
     pos = smooth_interp(
-        clock, times, jnp.stack([pos0, pos0, pos0 + jnp.array([0, 0, lift]), pos0 + jnp.array([0, 0, lift])])
+        clock,
+        times,
+        jnp.stack([pos0, pos0, pos0 + jnp.array([0, 0, lift]), pos0 + jnp.array([0, 0, lift])]),
     )
     q, _ = track_ik(q_last[:6], pos, jnp.full((n,), yaw), iters=ik_iters)
     grip = smooth_interp(clock, times[:2], jnp.array([q_last[6], GRIPPER_OPEN]))

@@ -7,7 +7,9 @@ import numpy as np
 from symjax.sim.scene import Scene
 
 
-def readings(scene: Scene, sensordata: np.ndarray, contact_threshold: float) -> dict[str, np.ndarray]:
+def readings(
+    scene: Scene, sensordata: np.ndarray, contact_threshold: float
+) -> dict[str, np.ndarray]:
     """sensordata [..., T, ns] -> positions [..., T, 3] (m), force [..., T, 3] (N, wrist site frame),
     contact [..., T, 1]: the fraction of finger pads whose inner face touches something (0, 0.5, 1)."""
     touch = np.concatenate(
