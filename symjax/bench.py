@@ -28,7 +28,8 @@ def machine_name() -> str:
 
 
 def bench_collect(cfg: Config, batches: list[int], backends: list[str], obj: str = "cube") -> dict:
-    """Physics throughput of each backend on the same interactions, per batch size; compile apart."""
+    """Physics throughput of each backend on the same interactions, per batch size; compile
+    apart."""
     from symjax.sim.backends import make_engine
     from symjax.sim.explore import plan_interactions, row_seeds
     from symjax.sim.scene import build_scene

@@ -68,7 +68,8 @@ def cmd_bench(args, cfg: Config) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="symjax",
-        description="Object and action symbols from effect prediction (JAX/MJX). Any config field can "
+        description="Object and action symbols from effect prediction (JAX/MJX). "
+        "Any config field can "
         "be overridden after the flags, e.g. --collect.per-object 50 --sim.T 40.",
     )
     sub = p.add_subparsers(dest="command", required=True)

@@ -1,4 +1,5 @@
-"""`symjax collect`: deterministic, resumable, sharded datasets whose manifest shows the affordances."""
+"""`symjax collect`: deterministic, resumable, sharded datasets whose manifest shows the
+affordances."""
 
 import dataclasses
 import json

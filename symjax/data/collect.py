@@ -1,4 +1,5 @@
-"""`symjax collect`: exploration of each object into dataset shards, resumable, with a progress bar."""
+"""`symjax collect`: exploration of each object into dataset shards, resumable, with a progress
+bar."""
 
 from __future__ import annotations
 

@@ -126,14 +126,15 @@ def _check_arrays(
             n = a.shape[0]
         elif a.shape[0] != n:
             raise DatasetError(f"{where}: array '{name}' has {a.shape[0]} rows, others have {n}")
-        for axis, (got, fixed) in enumerate(zip(a.shape[1:], trailing), start=1):
+        for axis, (got, fixed) in enumerate(zip(a.shape[1:], trailing, strict=True), start=1):
             label = ""
             if fixed is None:
                 dims[sym] = got if dims[sym] is None else dims[sym]
                 fixed, label = dims[sym], f" ({sym})"
             if got != fixed:
                 raise DatasetError(
-                    f"{where}: array '{name}' has size {got} on axis {axis}, expected {fixed}{label}"
+                    f"{where}: array '{name}' has size {got} on axis {axis}, "
+                    f"expected {fixed}{label}"
                 )
         if want.kind == "f" and not np.isfinite(a).all():
             raise DatasetError(f"{where}: array '{name}' holds NaN or inf values")
@@ -197,7 +198,8 @@ class DatasetWriter:
         return out
 
     def write_shard(self, index: int, arrays: dict[str, np.ndarray]) -> dict:
-        """Validates, writes shard `index` atomically, lists it in the manifest; returns the entry."""
+        """Validates, writes shard `index` atomically, lists it in the manifest; returns the
+        entry."""
         if not isinstance(index, (int, np.integer)) or isinstance(index, bool) or index < 0:
             raise DatasetError(f"{self.out_dir}: shard index must be an int >= 0, got {index!r}")
         index = int(index)

@@ -1,4 +1,5 @@
-"""Dataset statistics: per object x primitive, how often the object was lifted / displaced, and how far."""
+"""Dataset statistics: per object x primitive, how often the object was lifted / displaced, and
+how far."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ DISPLACE_M = 0.03  # its final xy position is this far from the start
 
 
 def interaction_outcomes(positions: np.ndarray) -> dict[str, np.ndarray]:
-    """positions [N, T, 3] -> lifted [N] bool, displaced [N] bool, displacement [N] m (final, xy)."""
+    """positions [N, T, 3] -> lifted [N] bool, displaced [N] bool, displacement [N] m
+    (final, xy)."""
     rise = positions[:, :, 2].max(axis=1) - positions[:, 0, 2]
     disp = np.linalg.norm(positions[:, -1, :2] - positions[:, 0, :2], axis=1)
     return {"lifted": rise > LIFT_M, "displaced": disp > DISPLACE_M, "displacement": disp}

@@ -1,4 +1,5 @@
-"""Two physics engines behind one function: `cpu` (C MuJoCo, mujoco.rollout) and `mjx` (jit/vmap/scan).
+"""Two physics engines behind one function: `cpu` (C MuJoCo, mujoco.rollout) and `mjx`
+(jit/vmap/scan).
 
 Both take the same initial qpos [B, nq] and the same control-point tensor ctrl [B, T, 7], expand it
 to per-step actuator targets the same way, and return sensordata at the end of every control
@@ -26,7 +27,8 @@ class BackendError(RuntimeError):
 
 @dataclasses.dataclass(frozen=True)
 class Rollout:
-    """What a physics run returns. sensordata [B, T, ns] at control points; qpos [B, nq]; qvel [B, nv]."""
+    """What a physics run returns. sensordata [B, T, ns] at control points; qpos [B, nq];
+    qvel [B, nv]."""
 
     sensordata: np.ndarray
     qpos: np.ndarray
@@ -103,14 +105,15 @@ class CpuEngine:
         self._pool.close()
 
 
-_MJX_FNS: dict = {}  # (id(scene), n_sub) -> (scene, jitted rollout): one compile per scene and shape
+# (id(scene), n_sub) -> (scene, jitted rollout): one compile per scene and shape
+_MJX_FNS: dict = {}
 
 
 class MjxEngine:
     """MJX (impl jax): jit(vmap(scan over control points(scan over substeps(mjx.step)))).
 
-    The model is closed over as a constant (MJX_NOTES: 16x faster than passing it as an argument), and
-    one compiled function serves every engine and batch of the same scene and size.
+    The model is closed over as a constant (MJX_NOTES: 16x faster than passing it as an argument),
+    and one compiled function serves every engine and batch of the same scene and size.
     """
 
     def __init__(self, scene: Scene, n_sub: int):

@@ -1,4 +1,5 @@
-"""Object-centred top-down depth images by ray casting: C `mj_multiRay` on the host, `mjx.ray` in JAX."""
+"""Object-centred top-down depth images by ray casting: C `mj_multiRay` on the host, `mjx.ray` in
+JAX."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ GEOMGROUP = tuple(int(g in (OBJECT_GROUP, TABLE_GROUP)) for g in range(6))
 
 
 def ray_directions(size: int, fovy_deg: float) -> np.ndarray:
-    """Unit pinhole ray directions [size*size, 3] of a camera looking straight down (row = +x... -x).
+    """Unit pinhole ray directions [size*size, 3] of a camera looking straight down
+    (row = +x... -x).
 
     Image rows run along world -x (far to near from the robot), columns along world -y, as a camera
     above the table facing down with its top edge away from the robot would see it.
@@ -26,9 +28,11 @@ def ray_directions(size: int, fovy_deg: float) -> np.ndarray:
 def depth_image(
     scene: Scene, d: mujoco.MjData, centre: np.ndarray, height: float, size: int, fovy: float
 ) -> np.ndarray:
-    """[size, size] float32 depth (m, along the optical axis) from a camera `height` above centre's xy.
+    """[size, size] float32 depth (m, along the optical axis) from a camera `height` above
+    centre's xy.
 
-    d must hold the scene's kinematics (mj_kinematics or mj_forward done). No hit reads as `height`+1.
+    d must hold the scene's kinematics (mj_kinematics or mj_forward done). No hit reads as
+    `height`+1.
     """
     dirs = ray_directions(size, fovy)
     pnt = np.array([centre[0], centre[1], height], dtype=np.float64)
@@ -66,7 +70,8 @@ def depth_images(
 
 
 def depth_image_mjx(mx, dx, centre, height: float, size: int, fovy: float):
-    """JAX twin of depth_image for one scene: mjx.ray vmapped over the pixel rays -> [size, size]."""
+    """JAX twin of depth_image for one scene: mjx.ray vmapped over the pixel rays ->
+    [size, size]."""
     import jax
     import jax.numpy as jnp
     from mujoco import mjx

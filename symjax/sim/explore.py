@@ -1,4 +1,5 @@
-"""Random exploration: sample interactions (object placement, primitive, parameters), simulate, record."""
+"""Random exploration: sample interactions (object placement, primitive, parameters), simulate,
+record."""
 
 from __future__ import annotations
 
@@ -25,7 +26,8 @@ def row_seeds(base_seed: int, object_index: int, start: int, stop: int) -> np.nd
 
 def sample_interaction(key: jax.Array, half_extent: jax.Array, rest_z: jax.Array, cfg: SimConfig):
     """One interaction from its key: placement xy uniform on the workspace, primitive uniform on
-    {push, pick-place X, pick-place Y}. Returns init_pos [3], primitive [], ctrl [T, 7], params [K]."""
+    {push, pick-place X, pick-place Y}. Returns init_pos [3], primitive [], ctrl [T, 7],
+    params [K]."""
     k_x, k_y, k_p, k_prim = jax.random.split(key, 4)
     x = jax.random.uniform(k_x, (), minval=cfg.workspace_x[0], maxval=cfg.workspace_x[1])
     y = jax.random.uniform(k_y, (), minval=cfg.workspace_y[0], maxval=cfg.workspace_y[1])
@@ -71,7 +73,8 @@ def plan_interactions(scene: Scene, cfg: SimConfig, seeds: np.ndarray) -> dict[s
 
 def explore(scene: Scene, engine, cfg: SimConfig, seeds: np.ndarray, batch: int, on_batch=None):
     """Plan, simulate (in physics batches of `batch`) and record interactions -> dataset rows
-    (dict of arrays per DESIGN.md, less `object`). on_batch(n) is called after each physics batch."""
+    (dict of arrays per DESIGN.md, less `object`). on_batch(n) is called after each physics
+    batch."""
     plan = plan_interactions(scene, cfg, seeds)
     sens = []
     for lo in range(0, len(seeds), batch):

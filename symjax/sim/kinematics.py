@@ -6,7 +6,8 @@ import jax
 import jax.numpy as jnp
 
 # UR10e DH parameters (Universal Robots' published values). mjcf/ur10e_gripper.xml reproduces this
-# chain exactly: its `flange` body frame is the DH frame 6 in world coordinates (base at the origin).
+# chain exactly: its `flange` body frame is the DH frame 6 in world coordinates (base at the
+# origin).
 DH_D = (0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655)
 DH_A = (0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0)
 DH_ALPHA = (jnp.pi / 2, 0.0, 0.0, jnp.pi / 2, -jnp.pi / 2, 0.0)
@@ -42,7 +43,8 @@ def tcp_pose(q: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def tool_down_rotation(yaw: jax.Array) -> jax.Array:
-    """Rotation of a tool pointing straight down whose finger axis (local y) is at `yaw` from world y.
+    """Rotation of a tool pointing straight down whose finger axis (local y) is at `yaw` from
+    world y.
 
     yaw = 0 closes the fingers along world y: the pads lie along x (the X-aligned grasp).
     """
@@ -83,8 +85,8 @@ def solve_ik(
 def track_ik(
     q0: jax.Array, pos: jax.Array, yaw: jax.Array, iters: int = 30
 ) -> tuple[jax.Array, jax.Array]:
-    """IK along a tool path, warm-starting each point from the last. pos [T, 3], yaw [T] -> q [T, 6],
-    residual [T] (m)."""
+    """IK along a tool path, warm-starting each point from the last. pos [T, 3], yaw [T] ->
+    q [T, 6], residual [T] (m)."""
 
     def step(q, target):
         p, y = target

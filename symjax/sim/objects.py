@@ -1,4 +1,5 @@
-"""The object catalogue (seen, novel, stacking target) and the rules a user's object file must meet."""
+"""The object catalogue (seen, novel, stacking target) and the rules a user's object file must
+meet."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ MJCF_DIR = Path(__file__).resolve().parents[2] / "mjcf"
 SEEN = ("ball", "cube", "block_x", "block_y", "block_z")
 NOVEL = ("torus", "t_block", "cylinder", "u_block", "wide_block")
 _H = math.sqrt(0.5)
-# name -> (file under mjcf/objects, rest orientation quat w x y z). Block X/Y/Z are one block turned.
+# name -> (file under mjcf/objects, rest orientation quat w x y z). Block X/Y/Z are one block
+# turned.
 _CATALOGUE = {
     "ball": ("ball.xml", (1.0, 0.0, 0.0, 0.0)),
     "cube": ("cube.xml", (1.0, 0.0, 0.0, 0.0)),
@@ -41,7 +43,8 @@ class ObjectError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class ObjectSpec:
-    """An object to put on the table: its name in outputs, its MJCF file and its rest orientation."""
+    """An object to put on the table: its name in outputs, its MJCF file and its rest
+    orientation."""
 
     name: str
     path: Path

@@ -1,4 +1,5 @@
-"""The paper's exploration primitives (push, pick-and-place X/Y-aligned) as tool paths -> ctrl [T, 7].
+"""The paper's exploration primitives (push, pick-and-place X/Y-aligned) as tool paths ->
+ctrl [T, 7].
 
 Pure JAX, one scene at a time: vmap over interactions at the call site.
 """
@@ -30,7 +31,8 @@ _PICK_GRIP = (
 
 
 def smooth_interp(clock: jax.Array, times: jax.Array, values: jax.Array) -> jax.Array:
-    """Piecewise interpolation with a smoothstep in each segment. clock [T], times [K], values [K, ...]."""
+    """Piecewise interpolation with a smoothstep in each segment. clock [T], times [K],
+    values [K, ...]."""
     idx = jnp.clip(jnp.searchsorted(times, clock, side="right") - 1, 0, times.shape[0] - 2)
     t0, t1 = times[idx], times[idx + 1]
     f = jnp.clip((clock - t0) / jnp.maximum(t1 - t0, 1e-9), 0.0, 1.0)
@@ -74,7 +76,8 @@ def push_keyframes(p: jax.Array, half: jax.Array, direction: jax.Array, distance
 
 
 def pick_keyframes(p, half, direction, distance: float, lift, grasp_yaw):
-    """Tool keyframes for grasp at the object, lift by `lift`, carry `distance` along `direction`, drop."""
+    """Tool keyframes for grasp at the object, lift by `lift`, carry `distance` along `direction`,
+    drop."""
     home, _ = tcp_pose(jnp.array(Q_HOME))
     u = jnp.array([jnp.cos(direction), jnp.sin(direction), 0.0])
     zg = jnp.maximum(
@@ -160,8 +163,8 @@ def primitive_trajectory(
 
 
 def epilogue_ctrl(q_last: jax.Array, n: int, lift: float = 0.15, ik_iters: int = 30) -> jax.Array:
-    """Partial-execution epilogue after a truncated action: open the gripper, lift the tool straight up
-    by `lift`, hold (the object settles). q_last [7] (last ctrl row) -> ctrl [n, 7]."""
+    """Partial-execution epilogue after a truncated action: open the gripper, lift the tool
+    straight up by `lift`, hold (the object settles). q_last [7] (last ctrl row) -> ctrl [n, 7]."""
     pos0, rot0 = tcp_pose(q_last[:6])
     yaw = jnp.arctan2(-rot0[0, 1], rot0[1, 1])  # tool y axis = (-sin yaw, cos yaw, 0)
     clock = jnp.linspace(0.0, 1.0, n)

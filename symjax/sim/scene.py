@@ -1,4 +1,5 @@
-"""Scene assembly with MjSpec (robot + table + one object [+ stacking target]); name -> id lookups once."""
+"""Scene assembly with MjSpec (robot + table + one object [+ stacking target]); name -> id
+lookups once."""
 
 from __future__ import annotations
 
