@@ -45,10 +45,45 @@ class CollectConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """Effect-prediction network: encoders, binary bottlenecks, decoder."""
+
+    s_o: int = 3  # object symbol bits
+    s_a: int = 5  # action symbol bits
+    cnn_channels: tuple[int, ...] = (16, 32, 64, 64)  # stride-2 3x3 convs on the 64x64 depth image
+    d_model: int = 64  # action Transformer width
+    n_heads: int = 4
+    n_layers: int = 2
+    fc_hidden: tuple[int, ...] = (256, 128)  # the fully-connected action-encoder variant
+    decoder_hidden: tuple[int, ...] = (128, 256)
+    tau: float = 1.0  # Gumbel-sigmoid temperature (paper: 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Two-stage training (paper: Adam 1e-4, 600 epochs) and the held-out split."""
+
+    epochs: int = 600  # both stages together
+    stage1_epochs: int = 200  # force + contact from all object bits and `stage1_action_bits`
+    stage1_action_bits: int = 2
+    lr: float = 1e-4
+    batch_size: int = 64
+    test_size: int = 1000  # held out, stratified by object
+    val_fraction: float = 0.1  # of the rest, for the `best` checkpoint
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    split_seed: int = 0
+    checkpoint_every: int = 25  # epochs between `last` checkpoints (and NaN checks)
+    variants: tuple[str, ...] = ("ours", "single_stage", "fully_connected")
+    epoch_mode: str = "auto"  # scan (one lax.scan per epoch) | loop (jitted steps) | auto
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     preset: str = "quick"
     sim: SimConfig = SimConfig()
     collect: CollectConfig = CollectConfig()
+    model: ModelConfig = ModelConfig()
+    train: TrainConfig = TrainConfig()
 
     def to_dict(self) -> dict[str, Any]:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -58,11 +93,19 @@ def _debug() -> Config:
     return Config(
         preset="debug",
         collect=CollectConfig(objects=("cube", "block_x"), per_object=8, batch=8, shard_size=4),
+        model=ModelConfig(cnn_channels=(4, 8), d_model=16, n_heads=2, n_layers=1, fc_hidden=(32,),
+                          decoder_hidden=(32,)),
+        train=TrainConfig(epochs=2, stage1_epochs=1, batch_size=4, test_size=4, seeds=(0, 1),
+                          checkpoint_every=1),
     )
 
 
 def _quick() -> Config:
-    return Config(preset="quick")
+    return Config(
+        preset="quick",
+        train=TrainConfig(epochs=60, stage1_epochs=20, lr=1e-3, test_size=200, seeds=(0,),
+                          checkpoint_every=10),
+    )
 
 
 def _paper() -> Config:

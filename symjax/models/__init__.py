@@ -1,0 +1,1 @@
+"""Flax NNX models: binary bottleneck, encoders, decoder, the effect network."""

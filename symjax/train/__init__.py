@@ -1,0 +1,1 @@
+"""Training: losses, the pure train step, and the host loop (epochs, checkpoints, metrics)."""

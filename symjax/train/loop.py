@@ -1,0 +1,207 @@
+"""Host training loop: seeds side by side under vmap, two stages, orbax checkpoints, JSONL metrics."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import orbax.checkpoint as ocp
+from flax import nnx
+from tqdm.auto import tqdm
+
+from symjax.config import Config
+from symjax.data.dataset import Dataset
+from symjax.models.effect_net import EffectNet
+from symjax.train.data import Norm, Splits, make_splits, model_inputs
+from symjax.train.losses import ALL_CHANNELS, FORCE_CONTACT
+from symjax.train.step import epoch_plan, make_epoch_fn, make_predict_fn, make_step_fn
+
+VARIANTS = ("ours", "single_stage", "fully_connected")
+
+
+class TrainingError(RuntimeError):
+    """Training cannot go on (NaN loss, unknown variant); the message says where."""
+
+
+def build_model(cfg: Config, variant: str, seed: int) -> EffectNet:
+    if variant not in VARIANTS:
+        raise TrainingError(f"unknown variant {variant!r}: choose one of {', '.join(VARIANTS)}")
+    return EffectNet(cfg.model, cfg.sim.T, variant == "fully_connected", nnx.Rngs(seed),
+                     cfg.sim.depth_size)
+
+
+def stage_of(cfg: Config, variant: str, epoch: int) -> int:
+    """1 or 2. The single-stage variant trains stage 2 (all bits, all channels) from the start."""
+    return 1 if variant != "single_stage" and epoch < cfg.train.stage1_epochs else 2
+
+
+def stage_masks(cfg: Config, stage: int) -> tuple[jax.Array, jax.Array]:
+    """(action-bit mask [s_a], channel mask [7]) of a stage."""
+    s_a, k = cfg.model.s_a, cfg.train.stage1_action_bits
+    if stage == 1:
+        return jnp.array([1.0] * k + [0.0] * (s_a - k)), jnp.array(FORCE_CONTACT)
+    return jnp.ones(s_a), jnp.array(ALL_CHANNELS)
+
+
+def resolve_epoch_mode(mode: str) -> str:
+    """auto -> scan on an accelerator; loop on CPU, where XLA runs a scanned epoch ~5x slower than
+    the same jitted steps called from Python (measured on the 2-core CPU: 5.5 s vs 1.0 s)."""
+    if mode == "auto":
+        return "scan" if jax.default_backend() != "cpu" else "loop"
+    if mode not in ("scan", "loop"):
+        raise TrainingError(f"unknown epoch mode {mode!r}: choose auto, scan or loop")
+    return mode
+
+
+def make_epoch_runner(graphdef, tx, batch_size: int, n: int, mode: str):
+    """epoch(params, opt_state, rest, data, keys [S], action_mask, channel_mask) over S seeds at once;
+    "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python. Same numbers."""
+    if mode == "scan":
+        return jax.jit(jax.vmap(make_epoch_fn(graphdef, tx, batch_size),
+                                in_axes=(0, 0, None, None, 0, None, None)), donate_argnums=(0, 1))
+    plan = jax.jit(jax.vmap(lambda k: epoch_plan(k, n, batch_size)))
+    step = jax.jit(jax.vmap(make_step_fn(graphdef, tx), in_axes=(0, 0, None, None, 0, 0, None, None)),
+                   donate_argnums=(0, 1))
+
+    def epoch(params, opt_state, rest, data, keys, action_mask, channel_mask):
+        idx, step_keys = plan(keys)
+        losses = []
+        for b in range(idx.shape[1]):
+            params, opt_state, loss = step(params, opt_state, rest, data, idx[:, b], step_keys[:, b],
+                                           action_mask, channel_mask)
+            losses.append(loss)
+        return params, opt_state, jnp.stack(losses, axis=1)
+
+    return epoch
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+@dataclasses.dataclass
+class Trained:
+    """A trained variant: one graphdef, params stacked over seeds, normalisation, splits."""
+
+    cfg: Config
+    variant: str
+    seeds: tuple[int, ...]
+    graphdef: nnx.GraphDef
+    params: nnx.State  # leading axis = seed
+    rest: nnx.State
+    norm: Norm
+    splits: Splits
+
+    def model(self, i: int) -> EffectNet:
+        return nnx.merge(self.graphdef, jax.tree.map(lambda x: x[i], self.params), self.rest)
+
+    def predict(self, depth: np.ndarray, actions_raw: np.ndarray):
+        """Effects in physical units [S, N, T, 7] and symbols z_o [S, N, s_o], z_a [S, N, s_a]."""
+        fn = jax.jit(jax.vmap(make_predict_fn(self.graphdef), in_axes=(0, None, None, None)))
+        a = (actions_raw - self.norm.action_mean) / self.norm.action_std
+        e, zo, za = fn(self.params, self.rest, jnp.asarray(depth), jnp.asarray(a))
+        e = np.asarray(e) * self.norm.effect_std + self.norm.effect_mean
+        return e, np.asarray(zo), np.asarray(za)
+
+
+def train_variant(cfg: Config, ds: Dataset, variant: str, out: Path, seeds=None,
+                  progress: bool = True, stop_after: int | None = None) -> Trained:
+    """Train `variant` for every seed side by side (vmap), resuming from out/ckpt/last if present.
+
+    Writes out/metrics.jsonl (one line per epoch), out/norm.json, out/ckpt/{last,best}.
+    stop_after: end after this many epochs in this call (tests of resumption).
+    """
+    seeds = tuple(seeds or cfg.train.seeds)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    splits = make_splits(ds, cfg.train.test_size, cfg.train.val_fraction, cfg.train.split_seed)
+    norm = Norm.fit(ds.arrays["effects"][splits.train], ds.arrays["actions"][splits.train])
+    (out / "norm.json").write_text(json.dumps(norm.to_dict()))
+    (out / "splits.json").write_text(json.dumps({k: v.tolist() for k, v in
+                                                 dataclasses.asdict(splits).items()}))
+    train = jax.device_put(model_inputs(ds, splits.train, norm))
+    val = jax.device_put(model_inputs(ds, splits.val, norm))
+
+    models = [build_model(cfg, variant, s) for s in seeds]
+    graphdef, _, rest = nnx.split(models[0], nnx.Param, ...)
+    params = _stack([nnx.split(m, nnx.Param, ...)[1] for m in models])
+    tx = optax.adam(cfg.train.lr)
+    opt_state = jax.vmap(tx.init)(params)
+    best_val = np.full(len(seeds), np.inf, np.float32)
+    best_params = jax.tree.map(jnp.copy, params)  # params are donated each epoch
+    start = 0
+
+    last_mgr = ocp.CheckpointManager((out / "ckpt" / "last").resolve(),
+                                     options=ocp.CheckpointManagerOptions(max_to_keep=1))
+    best_mgr = ocp.CheckpointManager((out / "ckpt" / "best").resolve(),
+                                     options=ocp.CheckpointManagerOptions(max_to_keep=1))
+    template = {"params": params, "opt_state": opt_state, "best_params": best_params,
+                "best_val": best_val, "epoch": 0}
+    if last_mgr.latest_step() is not None:
+        state = last_mgr.restore(last_mgr.latest_step(), args=ocp.args.StandardRestore(template))
+        params, opt_state = state["params"], state["opt_state"]
+        best_params, best_val = state["best_params"], np.asarray(state["best_val"])
+        start = int(state["epoch"])
+
+    epoch_fn = make_epoch_runner(graphdef, tx, cfg.train.batch_size, len(splits.train),
+                                 resolve_epoch_mode(cfg.train.epoch_mode))
+    predict = jax.jit(jax.vmap(make_predict_fn(graphdef), in_axes=(0, None, None, None)))
+    full_mask = jnp.array(ALL_CHANNELS)
+
+    def val_loss(p):
+        pred, _, _ = predict(p, rest, val["depth"], val["actions"])
+        return np.asarray(jnp.mean(jnp.square(pred - val["effects"]) * full_mask, axis=(1, 2, 3)))
+
+    def save(epoch):
+        state = {"params": params, "opt_state": opt_state, "best_params": best_params,
+                 "best_val": best_val, "epoch": epoch}
+        last_mgr.save(epoch, args=ocp.args.StandardSave(state))
+        best_mgr.save(epoch, args=ocp.args.StandardSave({"params": best_params}), force=True)
+        last_mgr.wait_until_finished()
+        best_mgr.wait_until_finished()
+
+    end = cfg.train.epochs if stop_after is None else min(cfg.train.epochs, start + stop_after)
+    bar = tqdm(range(start, end), initial=start, total=cfg.train.epochs, disable=not progress,
+               desc=f"train {variant} x{len(seeds)} seeds", unit="epoch")
+    base_keys = [jax.random.key(s) for s in seeds]
+    n_batches = max(len(splits.train) // cfg.train.batch_size, 1)
+    with (out / "metrics.jsonl").open("a") as log:
+        for epoch in bar:
+            stage = stage_of(cfg, variant, epoch)
+            action_mask, channel_mask = stage_masks(cfg, stage)
+            keys = jnp.stack([jax.random.fold_in(k, epoch) for k in base_keys])
+            t0 = time.perf_counter()
+            params, opt_state, losses = epoch_fn(params, opt_state, rest, train, keys, action_mask,
+                                                 channel_mask)
+            losses = np.asarray(losses)
+            if not np.isfinite(losses).all():
+                seed_i, step_i = np.argwhere(~np.isfinite(losses))[0]
+                raise TrainingError(
+                    f"{variant}: NaN/inf loss at epoch {epoch}, step {epoch * n_batches + step_i} "
+                    f"(seed {seeds[seed_i]}); the last good checkpoint in {out / 'ckpt' / 'last'} "
+                    "is kept")
+            vl = val_loss(params)
+            if stage == 2:
+                better = vl < best_val
+                best_val = np.where(better, vl, best_val)
+                best_params = jax.tree.map(
+                    lambda b, p: jnp.where(better.reshape((-1,) + (1,) * (p.ndim - 1)), p, b),
+                    best_params, params)
+            log.write(json.dumps({"epoch": epoch + 1, "stage": stage, "seconds": time.perf_counter() - t0,
+                                  "train_loss": losses.mean(axis=1).tolist(),
+                                  "val_loss": vl.tolist()}) + "\n")
+            log.flush()
+            bar.set_postfix(stage=stage, loss=f"{losses.mean():.4f}", val=f"{vl.mean():.4f}")
+            if (epoch + 1) % cfg.train.checkpoint_every == 0 or epoch + 1 == end:
+                save(epoch + 1)
+    bar.close()
+    if start >= end and last_mgr.latest_step() is None:
+        save(end)
+    return Trained(cfg, variant, seeds, graphdef, best_params if np.isfinite(best_val).all()
+                   else params, rest, norm, splits)

@@ -1,0 +1,75 @@
+"""The pure training core: one epoch of minibatch Adam steps as a lax.scan, and batched prediction."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import nnx
+
+from symjax.train.losses import effect_loss
+
+
+def epoch_plan(key: jax.Array, n: int, batch_size: int) -> tuple[jax.Array, jax.Array]:
+    """Minibatch row indices [n_batches, batch_size] (a permutation, last partial batch dropped)
+    and one Gumbel key per step [n_batches], both from the epoch key."""
+    n_batches = max(n // batch_size, 1)
+    k_perm, k_steps = jax.random.split(key)
+    perm = jax.random.permutation(k_perm, n)[: n_batches * batch_size]
+    return perm.reshape(n_batches, -1), jax.random.split(k_steps, n_batches)
+
+
+def make_step_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation):
+    """-> step(params, opt_state, rest, data, idx, key, action_mask, channel_mask)
+    -> (params, opt_state, loss): one Adam step on rows idx of the device-resident `data`
+    (depth [N, 64, 64], actions [N, T, 7], effects [N, T, 7], standardised)."""
+
+    def loss_fn(params, rest, batch, key, action_mask, channel_mask):
+        model = nnx.merge(graphdef, params, rest)
+        pred, _, _ = model(batch["depth"], batch["actions"], key, action_mask)
+        return effect_loss(pred, batch["effects"], channel_mask)
+
+    grad_fn = jax.value_and_grad(loss_fn)
+
+    def step(params, opt_state, rest, data, idx, key, action_mask, channel_mask):
+        batch = jax.tree.map(lambda a: a[idx], data)
+        loss, grads = grad_fn(params, rest, batch, key, action_mask, channel_mask)
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, loss
+
+    return step
+
+
+def make_epoch_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation, batch_size: int):
+    """-> epoch(params, opt_state, rest, data, key, action_mask, channel_mask)
+    -> (params, opt_state, losses [n_batches]): the whole epoch as one lax.scan over `step`.
+    The caller jits (donating params and opt_state) and vmaps over seeds."""
+    step = make_step_fn(graphdef, tx)
+
+    def epoch(params, opt_state, rest, data, key, action_mask, channel_mask):
+        idx, keys = epoch_plan(key, data["effects"].shape[0], batch_size)
+
+        def body(carry, xs):
+            params, opt_state, loss = step(*carry, rest, data, *xs, action_mask, channel_mask)
+            return (params, opt_state), loss
+
+        (params, opt_state), losses = jax.lax.scan(body, (params, opt_state), (idx, keys))
+        return params, opt_state, losses
+
+    return epoch
+
+
+def make_predict_fn(graphdef: nnx.GraphDef, chunk: int = 512):
+    """-> predict(params, rest, depth, actions) -> (effects [N, T, 7] standardised, z_o, z_a) with
+    deterministic (rounded) symbols, evaluated in chunks under lax.map to bound memory."""
+
+    def predict(params, rest, depth, actions):
+        model = nnx.merge(graphdef, params, rest)
+        n = depth.shape[0]
+        pad = (-n) % chunk
+        d = jnp.pad(depth, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(-1, chunk, *depth.shape[1:])
+        a = jnp.pad(actions, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(-1, chunk, *actions.shape[1:])
+        out = jax.lax.map(lambda xs: model(xs[0], xs[1]), (d, a))
+        return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:])[:n], out)
+
+    return predict
