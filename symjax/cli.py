@@ -15,8 +15,9 @@ def _errors() -> tuple[type[Exception], ...]:
     from symjax.sim.backends import BackendError
     from symjax.sim.objects import ObjectError
     from symjax.sim.scene import SceneError
+    from symjax.train.loop import TrainingError
 
-    return (DatasetError, BackendError, ObjectError, SceneError, ValueError)
+    return (DatasetError, BackendError, ObjectError, SceneError, TrainingError, ValueError)
 
 
 def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
@@ -48,6 +49,20 @@ def cmd_collect(args, cfg: Config) -> None:
     out = Path(args.out)
     manifest = collect(cfg, out, progress=not args.quiet)
     print(f"{manifest['rows']} interactions in {out} ({manifest['backend']} backend)")
+
+
+def cmd_train(args, cfg: Config) -> None:
+    from experiments.table1_effect_error import PAPER_CM, main
+
+    res = main(cfg, args.data, args.out, variants=args.variant, seeds=args.seeds,
+               progress=not args.quiet)
+    print(f"position-effect error on {res['test_rows']} held-out interactions (cm), "
+          f"seeds {res['seeds']}:")
+    for v, r in res["effect_error_cm"].items():
+        paper = PAPER_CM[v]
+        print(f"  {v:<16} {r['mean']:.3f} +- {r['std']:.3f}   (paper {paper[0]:.2f} +- {paper[1]:.3f})")
+    for v, p in res["effect_error_pvalues"].items():
+        print(f"  paired t-test ours vs {v}: p = {p:.3g}")
 
 
 def cmd_bench(args, cfg: Config) -> None:
@@ -86,6 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--objects", nargs="+", help="object names or MJCF paths (default: the five seen)"
     )
     c.set_defaults(func=cmd_collect)
+
+    t = sub.add_parser("train", help="effect network: variants x seeds, Table I (resumable)")
+    common(t, "runs/quick/train")
+    t.add_argument("--data", required=True, help="dataset directory from `symjax collect`")
+    t.add_argument("--variant", nargs="+", choices=["ours", "single_stage", "fully_connected"],
+                   default=None, help="default: all three")
+    t.add_argument("--seeds", type=int, nargs="+", default=None)
+    t.set_defaults(func=cmd_train)
 
     b = sub.add_parser(
         "bench", help="measure speed on this machine -> results/bench/<machine>.json"

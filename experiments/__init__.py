@@ -1,0 +1,1 @@
+"""One script per paper table or figure, each with main(cfg, ...) -> dict."""

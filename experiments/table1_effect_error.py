@@ -1,0 +1,125 @@
+"""Table I: position-effect prediction error (cm) of ours / single-stage / fully-connected, seeds x
+variants, paired t-tests; symbol statistics; the learned-effects figure for the cube.
+
+Run: symjax train --preset paper --data data/paper --out runs/paper/train   (then this script is
+what `train` calls), or python -m experiments.table1_effect_error --preset debug --data D --out O.
+Paper: ours 1.70 +- 0.036, single-stage 1.77 +- 0.041, fully-connected 1.82 +- 0.058 cm.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from symjax.config import Config
+from symjax.data.dataset import load_dataset
+
+PAPER_CM = {"ours": (1.70, 0.036), "single_stage": (1.77, 0.041), "fully_connected": (1.82, 0.058)}
+
+
+def summarise(errors: dict[str, np.ndarray]) -> tuple[dict, dict]:
+    """effect_error_cm and effect_error_pvalues of DESIGN.md's results.json."""
+    from scipy import stats
+
+    table = {v: {"mean": float(e.mean()), "std": float(e.std(ddof=1)) if len(e) > 1 else 0.0,
+                 "runs": [float(x) for x in e]} for v, e in errors.items()}
+    pvalues = {}
+    if "ours" in errors:
+        for v in ("single_stage", "fully_connected"):
+            if v in errors and len(errors[v]) == len(errors["ours"]) > 1:
+                pvalues[v] = float(stats.ttest_rel(errors["ours"], errors[v]).pvalue)
+    return table, pvalues
+
+
+def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
+    """Predicted position trajectories of every action symbol for the object's symbol: x-y and x-z
+    projections and a 3D plot (the paper's learned-effects figure)."""
+    import jax.numpy as jnp
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from symjax.models.bottleneck import bits_to_int, int_to_bits
+
+    if obj not in ds.objects:
+        return []
+    rows = np.nonzero(ds.arrays["object"] == ds.objects.index(obj))[0]
+    _, zo, za = tr.predict(ds.arrays["depth"][rows], ds.arrays["actions"][rows])
+    zo_int = np.asarray(bits_to_int(zo[0]))
+    z_obj = np.bincount(zo_int).argmax()
+    used = np.unique(np.asarray(bits_to_int(za[0])))
+    model = tr.model(0)
+    s_a = tr.cfg.model.s_a
+    za_bits = int_to_bits(jnp.arange(2**s_a), s_a)
+    zo_bits = jnp.tile(int_to_bits(jnp.asarray(z_obj), tr.cfg.model.s_o), (2**s_a, 1))
+    eff = np.asarray(model.decode(zo_bits, za_bits)) * tr.norm.effect_std + tr.norm.effect_mean
+    pos = 100 * eff[..., :3]
+    out.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    cmap = plt.get_cmap("tab20")
+    for k, a in enumerate(used):
+        for ax, (i, j) in zip(axes, [(0, 1), (0, 2)], strict=True):
+            ax.plot(pos[a, :, i], pos[a, :, j], color=cmap(k % 20), label=f"z_a={a}")
+    for ax, lab in zip(axes, [("dx (cm)", "dy (cm)"), ("dx (cm)", "dz (cm)")], strict=True):
+        ax.set_xlabel(lab[0]), ax.set_ylabel(lab[1]), ax.grid(alpha=0.3)
+    axes[0].set_aspect("equal")
+    axes[1].legend(fontsize=6, ncol=2)
+    fig.suptitle(f"Learned position effects of {obj} (z_o={z_obj}) per action symbol in use")
+    fig.tight_layout()
+    p2 = out / f"learned_effects_{obj}_2d.png"
+    fig.savefig(p2, dpi=110)
+    plt.close(fig)
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    for k, a in enumerate(used):
+        ax.plot(pos[a, :, 0], pos[a, :, 1], pos[a, :, 2], color=cmap(k % 20))
+    ax.set_xlabel("dx (cm)"), ax.set_ylabel("dy (cm)"), ax.set_zlabel("dz (cm)")
+    ax.set_title(f"{obj}: predicted trajectories, {len(used)} action symbols")
+    p3 = out / f"learned_effects_{obj}_3d.png"
+    fig.savefig(p3, dpi=110)
+    plt.close(fig)
+    return [p2.name, p3.name]
+
+
+def main(cfg: Config, data: str | Path, out: str | Path, variants=None, seeds=None,
+         progress: bool = True) -> dict:
+    """Train (or resume) every variant on `data`, evaluate on the held-out split, write
+    out/results.json (effect_error_cm, effect_error_pvalues, symbols) and out/figures/."""
+    from symjax.train.evaluate import effect_errors_cm, symbol_stats
+    from symjax.train.loop import train_variant
+
+    out = Path(out)
+    ds = load_dataset(data)
+    variants = tuple(variants or cfg.train.variants)
+    errors, sym, figures, trained = {}, {}, [], {}
+    for v in variants:
+        tr = train_variant(cfg, ds, v, out / v, seeds=seeds, progress=progress)
+        trained[v] = tr
+        errors[v] = effect_errors_cm(tr, ds)
+        sym[v] = symbol_stats(tr, ds, tr.splits.test)
+    table, pvalues = summarise(errors)
+    if "ours" in trained:
+        figures = learned_effects_figure(trained["ours"], ds, out / "figures")
+    res = {"schema_version": 1, "preset": cfg.preset, "effect_error_cm": table,
+           "effect_error_pvalues": pvalues, "paper_effect_error_cm": PAPER_CM,
+           "symbols": sym, "figures": figures, "test_rows": int(len(trained[variants[0]].splits.test)),
+           "seeds": list(trained[variants[0]].seeds)}
+    (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    return res
+
+
+if __name__ == "__main__":
+    import argparse
+
+    from symjax.config import get_config
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    r = main(get_config(a.preset), a.data, a.out)
+    print(json.dumps(r["effect_error_cm"], indent=1))
