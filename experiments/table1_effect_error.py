@@ -102,7 +102,10 @@ def main(cfg: Config, data: str | Path, out: str | Path, variants=None, seeds=No
         sym[v] = symbol_stats(tr, ds, tr.splits.test)
     table, pvalues = summarise(errors)
     if "ours" in trained:
-        figures = learned_effects_figure(trained["ours"], ds, out / "figures")
+        try:
+            figures = learned_effects_figure(trained["ours"], ds, out / "figures")
+        except ImportError as exc:  # matplotlib missing (e.g. a bare GPU box): numbers still count
+            print(f"figures skipped: {exc}")
     res = {"schema_version": 1, "preset": cfg.preset, "effect_error_cm": table,
            "effect_error_pvalues": pvalues, "paper_effect_error_cm": PAPER_CM,
            "symbols": sym, "figures": figures, "test_rows": int(len(trained[variants[0]].splits.test)),

@@ -1,0 +1,101 @@
+"""Two-stage training: splits, checkpoints, resume equivalence, NaN stop, Table I end to end."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from symjax.data.dataset import DatasetError, load_dataset
+from symjax.train.data import stratified_split
+from symjax.train.loop import TrainingError, stage_of, train_variant
+
+
+@pytest.fixture(scope="module")
+def ds_dir(tmp_path_factory, debug_cfg):
+    from symjax.data.collect import collect
+
+    cfg = dataclasses.replace(debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu"))
+    out = tmp_path_factory.mktemp("ds")
+    collect(cfg, out, progress=False)
+    return out
+
+
+def test_stratified_split_keeps_object_shares():
+    objects = np.repeat([0, 1, 2], [50, 30, 20])
+    rest, test = stratified_split(objects, 10, seed=0)
+    assert len(test) == 10 and len(np.intersect1d(rest, test)) == 0
+    np.testing.assert_array_equal(np.bincount(objects[test]), [5, 3, 2])
+    np.testing.assert_array_equal(stratified_split(objects, 10, 0)[1], test)  # seeded
+    with pytest.raises(DatasetError, match="test size"):
+        stratified_split(objects, 100, 0)
+
+
+def test_stage_schedule(debug_cfg):
+    assert stage_of(debug_cfg, "ours", 0) == 1 and stage_of(debug_cfg, "ours", 1) == 2
+    assert stage_of(debug_cfg, "single_stage", 0) == 2
+
+
+def _cfg(debug_cfg, epochs=4):
+    return dataclasses.replace(
+        debug_cfg, train=dataclasses.replace(debug_cfg.train, epochs=epochs, stage1_epochs=2,
+                                             checkpoint_every=1, seeds=(0,)))
+
+
+def test_resume_ends_where_an_uninterrupted_run_ends(ds_dir, debug_cfg, tmp_path):
+    cfg, ds = _cfg(debug_cfg), load_dataset(ds_dir)
+    full = train_variant(cfg, ds, "ours", tmp_path / "full", progress=False)
+    train_variant(cfg, ds, "ours", tmp_path / "cut", progress=False, stop_after=3)  # interrupted
+    resumed = train_variant(cfg, ds, "ours", tmp_path / "cut", progress=False)
+    a = [np.asarray(x) for x in __import__("jax").tree.leaves(full.params)]
+    b = [np.asarray(x) for x in __import__("jax").tree.leaves(resumed.params)]
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
+    lines = [json.loads(s) for s in (tmp_path / "cut" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in lines] == [1, 2, 3, 4]
+    assert (tmp_path / "full" / "ckpt" / "best").exists() and (tmp_path / "full" / "norm.json").exists()
+
+
+def test_checkpoint_round_trip_predicts_the_same(ds_dir, debug_cfg, tmp_path):
+    cfg, ds = _cfg(debug_cfg, epochs=2), load_dataset(ds_dir)
+    first = train_variant(cfg, ds, "ours", tmp_path / "r", progress=False)
+    again = train_variant(cfg, ds, "ours", tmp_path / "r", progress=False)  # nothing left: loads
+    d, a = ds.arrays["depth"][:4], ds.arrays["actions"][:4]
+    np.testing.assert_allclose(first.predict(d, a)[0], again.predict(d, a)[0], rtol=1e-5, atol=1e-6)
+
+
+def test_nan_loss_stops_with_the_step_named(ds_dir, debug_cfg, tmp_path):
+    cfg = _cfg(debug_cfg)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, lr=float("nan")))
+    with pytest.raises(TrainingError, match=r"NaN/inf loss at epoch \d+, step \d+"):
+        train_variant(cfg, load_dataset(ds_dir), "ours", tmp_path / "nan", progress=False)
+
+
+def test_table1_end_to_end_on_debug(ds_dir, debug_cfg, tmp_path):
+    from experiments.table1_effect_error import main
+
+    res = main(debug_cfg, ds_dir, tmp_path / "t1", progress=False)
+    assert set(res["effect_error_cm"]) == {"ours", "single_stage", "fully_connected"}
+    for r in res["effect_error_cm"].values():
+        assert len(r["runs"]) == 2 and all(0 < x < 100 for x in r["runs"])
+    assert set(res["effect_error_pvalues"]) == {"single_stage", "fully_connected"}
+    assert all(0 <= p <= 1 for p in res["effect_error_pvalues"].values())
+    s = res["symbols"]["ours"]
+    assert 1 <= s["distinct_z_o"] <= 8 and 1 <= s["distinct_z_a"] <= 32
+    assert set(s["object_x_z_o"]) == {"cube", "block_x"}
+    assert (tmp_path / "t1" / "figures" / "learned_effects_cube_2d.png").stat().st_size > 1000
+    assert json.loads((tmp_path / "t1" / "results.json").read_text())["preset"] == "debug"
+
+
+def test_train_refuses_a_corrupt_dataset(ds_dir, tmp_path, capsys):
+    import shutil
+
+    from symjax.cli import main
+
+    bad = tmp_path / "bad"
+    shutil.copytree(ds_dir, bad)
+    m = json.loads((bad / "manifest.json").read_text())
+    m["schema_version"] = 99
+    (bad / "manifest.json").write_text(json.dumps(m))
+    assert main(["train", "--preset", "debug", "--data", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "schema_version" in capsys.readouterr().err
