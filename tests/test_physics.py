@@ -112,3 +112,31 @@ def test_engine_rejects_wrong_shapes(sim_cfg):
         eng.run(np.zeros((1, 3)), np.zeros((1, 5, 7)))
     with pytest.raises(BackendError, match="NaN"):
         eng.run(scene.home_qpos([0.6, 0])[None], np.full((1, 5, 7), np.nan))
+
+
+def test_partial_execution_stops_the_action_and_releases(sim_cfg):
+    from symjax.sim.primitives import partial_execution
+
+    scene = build_scene("cube")
+    pos = jnp.array([0.65, 0.0, scene.rest_z])
+    traj = jax.jit(primitive_trajectory, static_argnums=5)
+    push, _ = traj(pos, jnp.asarray(scene.half_extent), PUSH, 0.0, 0.1, sim_cfg.T)
+    pick, _ = traj(pos, jnp.asarray(scene.half_extent), PICK_X, 1.5, 0.15, sim_cfg.T)
+    part = jax.jit(partial_execution, static_argnums=2)
+    n_epi = 15
+    ctrl = np.stack([np.asarray(part(push, 26, n_epi)), np.asarray(part(push, sim_cfg.T, n_epi)),
+                     np.asarray(part(pick, 29, n_epi))])
+    assert ctrl.shape == (3, sim_cfg.T + n_epi, 7)
+    np.testing.assert_array_equal(ctrl[0, :26], np.asarray(push)[:26])
+    qpos = np.stack([scene.home_qpos(np.asarray(pos))] * 3)
+    roll = simulate(scene, qpos, ctrl, sim_cfg.n_sub, "cpu")
+    rec = readings(scene, roll.sensordata, sim_cfg.contact_threshold)
+    disp = np.linalg.norm(rec["positions"][:, -1, :2] - rec["positions"][:, 0, :2], axis=1)
+    assert 0.04 < disp[0] < disp[1] - 0.05  # a push cut halfway moves the cube part of the way
+    # the pick cut right after the lift: the epilogue opens the gripper, the cube drops back down
+    assert rec["positions"][2, :, 2].max() - rec["positions"][2, 0, 2] > 0.1
+    assert abs(rec["positions"][2, -1, 2] - rec["positions"][2, 0, 2]) < 0.01
+    assert rec["contact"][:, -1, 0].max() == 0  # nothing held at the end
+    tcp = scene.sensor(roll.sensordata, "tcp_pos")
+    assert tcp[2, -1, 2] > tcp[2, 28, 2] + 0.1  # tool lifted straight up
+    np.testing.assert_allclose(tcp[2, -1, :2], tcp[2, 28, :2], atol=0.01)

@@ -177,3 +177,14 @@ def epilogue_ctrl(q_last: jax.Array, n: int, lift: float = 0.15, ik_iters: int =
     q, _ = track_ik(q_last[:6], pos, jnp.full((n,), yaw), iters=ik_iters)
     grip = smooth_interp(clock, times[:2], jnp.array([q_last[6], GRIPPER_OPEN]))
     return jnp.concatenate([q, grip[:, None]], axis=1)
+
+
+def partial_execution(ctrl: jax.Array, t: jax.Array, n_epilogue: int, ik_iters: int = 30) -> jax.Array:
+    """DESIGN.md's partial execution of a planned (z_a, t): ctrl [T, 7] up to control point t
+    (1 <= t <= T, may be traced), then the epilogue, then holding. -> [T + n_epilogue, 7]."""
+    T = ctrl.shape[0]
+    t = jnp.clip(t, 1, T)
+    epi = epilogue_ctrl(ctrl[t - 1], n_epilogue, ik_iters=ik_iters)
+    k = jnp.arange(T + n_epilogue)
+    from_epi = epi[jnp.clip(k - t, 0, n_epilogue - 1)]
+    return jnp.where((k < t)[:, None], ctrl[jnp.minimum(k, T - 1)], from_epi)
