@@ -78,12 +78,46 @@ class TrainConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class CnmpConfig:
+    """Symbol-conditioned CNMP controller (Seker et al., RSS 2019): gamma = [z_a, z_o, p_0]."""
+
+    encoder_hidden: tuple[int, ...] = (128, 128, 128)
+    decoder_hidden: tuple[int, ...] = (128, 128, 128)
+    min_std: float = 0.01  # on standardised joint angles
+    max_context: int = 5  # observations per sample: uniform on 1..max_context
+    n_targets: int = 8  # query points per sample and step
+    lr: float = 1e-3
+    epochs: int = 300
+    batch_size: int = 64
+    seed: int = 0
+    checkpoint_every: int = 50
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanConfig:
+    """Effect library and A* over it (the paper's d_max = 4)."""
+
+    d_max: int = 4
+    epsilon: float = 0.02  # goal margin (m)
+    action_cost: float = 0.02  # m-equivalent added per action, so shorter plans win ties
+    max_expansions: int = 20000
+    grid: float = 0.005  # closed-set cell (m)
+    support_threshold: int = 3  # (z_o, z_a) pairs seen fewer times in training are not planned with
+    min_t: int = 1  # shortest partial execution (control points)
+    bounds_x: tuple[float, float] = (0.25, 1.15)  # table area the object may be planned into (m)
+    bounds_y: tuple[float, float] = (-0.55, 0.55)
+    drift_delta: float = 0.03  # replan when the object is this far from the library's prediction
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     preset: str = "quick"
     sim: SimConfig = SimConfig()
     collect: CollectConfig = CollectConfig()
     model: ModelConfig = ModelConfig()
     train: TrainConfig = TrainConfig()
+    cnmp: CnmpConfig = CnmpConfig()
+    plan: PlanConfig = PlanConfig()
 
     def to_dict(self) -> dict[str, Any]:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -97,6 +131,9 @@ def _debug() -> Config:
                           decoder_hidden=(32,)),
         train=TrainConfig(epochs=2, stage1_epochs=1, batch_size=4, test_size=4, seeds=(0, 1),
                           checkpoint_every=1),
+        cnmp=CnmpConfig(encoder_hidden=(16,), decoder_hidden=(16,), epochs=2, batch_size=4,
+                        checkpoint_every=1),
+        plan=PlanConfig(max_expansions=500),
     )
 
 
@@ -105,6 +142,7 @@ def _quick() -> Config:
         preset="quick",
         train=TrainConfig(epochs=60, stage1_epochs=20, lr=1e-3, test_size=200, seeds=(0,),
                           checkpoint_every=10),
+        cnmp=CnmpConfig(epochs=60, checkpoint_every=20),
     )
 
 
