@@ -1,0 +1,107 @@
+"""The effect library E[2^s_o, 2^s_a, T, 3]: one decoder call over every symbol pair, plus support."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+FORMAT_VERSION = 1
+
+
+class LibraryError(ValueError):
+    """A library file that is missing, corrupt or inconsistent; the message says which."""
+
+
+def decode_all(model, s_o: int, s_a: int):
+    """Standardised effects [2^s_o, 2^s_a, T, 7] for every (z_o, z_a): one batched decoder call."""
+    import jax.numpy as jnp
+
+    from symjax.models.bottleneck import int_to_bits
+
+    zo = int_to_bits(jnp.arange(2**s_o), s_o)
+    za = int_to_bits(jnp.arange(2**s_a), s_a)
+    zo_b = jnp.broadcast_to(zo[:, None, :], (2**s_o, 2**s_a, s_o))
+    za_b = jnp.broadcast_to(za[None, :, :], (2**s_o, 2**s_a, s_a))
+    return model.decode(zo_b, za_b)
+
+
+def support_counts(z_o: np.ndarray, z_a: np.ndarray, s_o: int, s_a: int) -> np.ndarray:
+    """How many training interactions fell on each (z_o, z_a): [2^s_o, 2^s_a] int."""
+    counts = np.zeros((2**s_o, 2**s_a), np.int64)
+    np.add.at(counts, (np.asarray(z_o), np.asarray(z_a)), 1)
+    return counts
+
+
+@dataclasses.dataclass(frozen=True)
+class EffectLibrary:
+    """Position effects E [O, A, T, 3] (m, relative to the object's position before the action) and
+    support [O, A]; pairs below `threshold` interactions are not planned with."""
+
+    E: np.ndarray
+    support: np.ndarray
+    threshold: int
+
+    def __post_init__(self):
+        O, A = self.support.shape
+        if self.E.ndim != 4 or self.E.shape[:2] != (O, A) or self.E.shape[3] != 3:
+            raise LibraryError(f"E must be [O={O}, A={A}, T, 3], got {list(self.E.shape)}")
+        if not np.isfinite(self.E).all():
+            raise LibraryError("the effect library holds NaN or inf")
+
+    @property
+    def T(self) -> int:
+        return self.E.shape[2]
+
+    def allowed(self, z_o: int) -> np.ndarray:
+        """Action symbols [A] bool usable with object symbol z_o."""
+        return self.support[z_o] >= self.threshold
+
+    def for_object(self, z_o: int) -> np.ndarray:
+        """[A, T, 3] position effects of every action symbol on object symbol z_o."""
+        return self.E[z_o]
+
+    def save(self, path: str | Path) -> Path:
+        """Atomic .npz (no pickle) with a JSON header."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        meta = json.dumps({"format_version": FORMAT_VERSION, "threshold": self.threshold})
+        np.savez_compressed(tmp, E=self.E.astype(np.float32), support=self.support,
+                            meta=np.array(meta))
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> EffectLibrary:
+        """Load without JAX; LibraryError on a missing, corrupt or foreign file."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                meta = json.loads(str(f["meta"]))
+                E, support = f["E"], f["support"]
+        except FileNotFoundError:
+            raise LibraryError(f"{path}: no such effect library") from None
+        except Exception as exc:  # zip/zlib/key errors of a damaged file
+            raise LibraryError(f"{path}: corrupt or not an effect library ({exc})") from None
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise LibraryError(f"{path}: library format {meta.get('format_version')} is not "
+                               f"{FORMAT_VERSION}")
+        return cls(E, support, int(meta["threshold"]))
+
+
+def build_library(trained, ds, threshold: int, seed_index: int = 0) -> EffectLibrary:
+    """The library of one trained seed: decoder over all symbol pairs (once, then to the host),
+    support from the symbols of the training rows."""
+    import jax
+
+    from symjax.train.evaluate import symbols
+
+    s_o, s_a = trained.cfg.model.s_o, trained.cfg.model.s_a
+    eff = np.asarray(jax.device_get(decode_all(trained.model(seed_index), s_o, s_a)))
+    eff = eff * trained.norm.effect_std + trained.norm.effect_mean
+    zo, za = symbols(trained, ds, trained.splits.train, seed_index)
+    return EffectLibrary(eff[..., :3].astype(np.float32), support_counts(zo, za, s_o, s_a), threshold)

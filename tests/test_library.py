@@ -1,0 +1,58 @@
+"""Effect library: shape, support mask, save/load round trip, errors."""
+
+import numpy as np
+import pytest
+
+from symjax.library import EffectLibrary, LibraryError, support_counts
+
+
+def test_support_counts_and_mask():
+    c = support_counts(np.array([0, 0, 1, 1, 1]), np.array([2, 2, 0, 0, 3]), 1, 2)
+    np.testing.assert_array_equal(c, [[0, 0, 2, 0], [2, 0, 0, 1]])
+    lib = EffectLibrary(np.zeros((2, 4, 5, 3), np.float32), c, threshold=2)
+    np.testing.assert_array_equal(lib.allowed(1), [True, False, False, False])
+    assert lib.T == 5 and lib.for_object(0).shape == (4, 5, 3)
+
+
+def test_round_trip_and_bad_files(tmp_path):
+    rng = np.random.default_rng(0)
+    lib = EffectLibrary(rng.normal(size=(8, 32, 6, 3)).astype(np.float32),
+                        rng.integers(0, 9, (8, 32)), threshold=3)
+    path = lib.save(tmp_path / "lib.npz")
+    back = EffectLibrary.load(path)
+    np.testing.assert_array_equal(back.E, lib.E)
+    np.testing.assert_array_equal(back.support, lib.support)
+    assert back.threshold == 3 and not list(tmp_path.glob("*.tmp*"))
+    with pytest.raises(LibraryError, match="no such"):
+        EffectLibrary.load(tmp_path / "missing.npz")
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(LibraryError, match="corrupt"):
+        EffectLibrary.load(path)
+    with pytest.raises(LibraryError, match="NaN"):
+        EffectLibrary(np.full((1, 2, 3, 3), np.nan), np.zeros((1, 2), int), 1)
+    with pytest.raises(LibraryError, match="must be"):
+        EffectLibrary(np.zeros((1, 2, 3, 2)), np.zeros((1, 2), int), 1)
+
+
+def test_library_from_a_trained_debug_model(tmp_path, debug_cfg):
+    import dataclasses
+
+    from symjax.data.collect import collect
+    from symjax.data.dataset import load_dataset
+    from symjax.library import build_library
+    from symjax.train.loop import train_variant
+
+    cfg = dataclasses.replace(debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu"))
+    collect(cfg, tmp_path / "ds", progress=False)
+    ds = load_dataset(tmp_path / "ds")
+    tr = train_variant(cfg, ds, "ours", tmp_path / "tr", seeds=(0,), progress=False)
+    lib = build_library(tr, ds, threshold=1)
+    assert lib.E.shape == (2**cfg.model.s_o, 2**cfg.model.s_a, cfg.sim.T, 3)
+    assert lib.support.sum() == len(tr.splits.train)
+    # the library holds what the decoder predicts for a training row's symbols
+    from symjax.train.evaluate import symbols
+
+    zo, za = symbols(tr, ds, tr.splits.train[:1])
+    pred, _, _ = tr.predict(ds.arrays["depth"][tr.splits.train[:1]],
+                            ds.arrays["actions"][tr.splits.train[:1]])
+    np.testing.assert_allclose(lib.E[zo[0], za[0]], pred[0, 0, :, :3], atol=1e-5)
