@@ -1,0 +1,216 @@
+"""Host training of the CNMP controller (orbax checkpoints, JSONL metrics) and its host handle."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import orbax.checkpoint as ocp
+from flax import nnx
+from tqdm.auto import tqdm
+
+from symjax.config import Config
+from symjax.models.bottleneck import int_to_bits
+from symjax.models.cnmp import (
+    CNMP,
+    N_JOINTS,
+    generate,
+    make_epoch_fn,
+    make_step_fn,
+    random_batches,
+)
+from symjax.train.loop import TrainingError, resolve_epoch_mode
+
+ARM = slice(0, 6)  # the UR10e joints (rad); index 6 is the gripper opening (m)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajNorm:
+    """Per-joint standardisation of the demonstrated trajectories, from the training set."""
+
+    mean: np.ndarray  # [7]
+    std: np.ndarray  # [7]
+
+    @classmethod
+    def fit(cls, trajs: np.ndarray) -> TrajNorm:
+        """trajs [N, T, 7] raw."""
+        flat = np.asarray(trajs).reshape(-1, trajs.shape[-1]).astype(np.float64)
+        return cls(flat.mean(0).astype(np.float32),
+                   np.maximum(flat.std(0), 1e-6).astype(np.float32))
+
+    def standardise(self, x: np.ndarray) -> np.ndarray:
+        return ((np.asarray(x) - self.mean) / self.std).astype(np.float32)
+
+    def raw(self, x: np.ndarray) -> np.ndarray:
+        return (np.asarray(x) * self.std + self.mean).astype(np.float32)
+
+    def to_dict(self) -> dict:
+        return {k: np.asarray(v).tolist() for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrajNorm:
+        return cls(**{k: np.asarray(v, np.float32) for k, v in d.items()})
+
+
+@functools.partial(jax.jit, static_argnums=(0, 5))
+def _generate(graphdef, params, rest, gamma, theta0, T):
+    return generate(nnx.merge(graphdef, params, rest), gamma, theta0, T)
+
+
+def _bits(z, k: int, name: str) -> np.ndarray:
+    """Integer symbols [...] -> bits [..., k]; float arrays are taken as bits [..., k] already."""
+    z = np.asarray(z)
+    if np.issubdtype(z.dtype, np.integer):
+        if np.any(z < 0) or np.any(z >= 2**k):
+            raise ValueError(f"{name} symbols must lie in 0..{2**k - 1}, got {z}")
+        return np.asarray(int_to_bits(z, k))
+    if z.shape[-1:] != (k,):
+        raise ValueError(f"{name} bits must have a last axis of {k}, got shape {z.shape}")
+    return z.astype(np.float32)
+
+
+@dataclasses.dataclass
+class Controller:
+    """A trained CNMP with its standardisation: symbols and a start pose -> joint trajectories."""
+
+    graphdef: nnx.GraphDef
+    params: nnx.State
+    rest: nnx.State
+    norm: TrajNorm
+    T: int
+    s_o: int
+    s_a: int
+
+    def model(self) -> CNMP:
+        return nnx.merge(self.graphdef, self.params, self.rest)
+
+    def generate(self, gamma, theta0_raw) -> tuple[np.ndarray, np.ndarray]:
+        """gamma [..., G], theta0_raw [..., 7] -> (mean [..., T, 7], std [..., T, 7]) raw units."""
+        mean, std = _generate(self.graphdef, self.params, self.rest, jnp.asarray(gamma),
+                              jnp.asarray(self.norm.standardise(theta0_raw)), self.T)
+        return self.norm.raw(mean), np.asarray(std) * self.norm.std
+
+    def trajectory(self, z_o, z_a, p0, theta0_raw) -> np.ndarray:
+        """Mean joint trajectory [..., T, 7] (rad, gripper m) for object symbol z_o and action
+        symbol z_a (ints [...] or bits [..., s_o] / [..., s_a]), object position p0 [..., 3] (m)
+        and start pose theta0_raw [7] or [..., 7]; batch axes broadcast."""
+        zo, za = _bits(z_o, self.s_o, "z_o"), _bits(z_a, self.s_a, "z_a")
+        p0, theta0 = np.asarray(p0, np.float32), np.asarray(theta0_raw, np.float32)
+        batch = np.broadcast_shapes(zo.shape[:-1], za.shape[:-1], p0.shape[:-1], theta0.shape[:-1])
+        gamma = np.concatenate([np.broadcast_to(x, batch + x.shape[-1:]) for x in (za, zo, p0)], -1)
+        return self.generate(gamma, np.broadcast_to(theta0, batch + theta0.shape[-1:]))[0]
+
+
+def trajectory_error_rad(controller: Controller, actions_raw: np.ndarray,
+                         gammas: np.ndarray) -> float:
+    """Mean absolute error (rad) over demonstrations, time and the 6 arm joints of the trajectories
+    generated from (gamma, recorded theta_0) against the recorded ones. actions_raw [N, T, 7]."""
+    actions_raw = np.asarray(actions_raw, np.float32)
+    pred, _ = controller.generate(np.asarray(gammas, np.float32), actions_raw[:, 0])
+    return float(np.mean(np.abs(pred[..., ARM] - actions_raw[..., ARM])))
+
+
+def _epoch_runner(graphdef, tx, cfg: Config, n: int, mode: str):
+    """epoch(params, opt_state, rest, data, key) -> (params, opt_state, losses [n_steps]);
+    "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python."""
+    c = cfg.cnmp
+    if mode == "scan":
+        return jax.jit(make_epoch_fn(graphdef, tx, c.batch_size, c.max_context, c.n_targets),
+                       donate_argnums=(0, 1))
+    plan = jax.jit(lambda k: random_batches(k, n, c.batch_size))
+    step = jax.jit(make_step_fn(graphdef, tx, c.max_context, c.n_targets), donate_argnums=(0, 1))
+
+    def epoch(params, opt_state, rest, data, key):
+        idx, keys = plan(key)
+        losses = []
+        for b in range(idx.shape[0]):
+            params, opt_state, loss = step(params, opt_state, rest, data, idx[b], keys[b])
+            losses.append(loss)
+        return params, opt_state, jnp.stack(losses)
+
+    return epoch
+
+
+def _truncate_metrics(path: Path, epoch: int) -> None:
+    """Drop lines past the checkpoint being resumed from, so metrics.jsonl has each epoch once."""
+    if path.exists():
+        keep = [s for s in path.read_text().splitlines() if json.loads(s)["epoch"] <= epoch]
+        path.write_text("".join(s + "\n" for s in keep))
+
+
+def train_cnmp(cfg: Config, actions: np.ndarray, gammas: np.ndarray, out: Path,
+               progress: bool = True, stop_after: int | None = None) -> Controller:
+    """Train the CNMP on demonstrations actions [N, T, 7] (raw) with task parameters
+    gammas [N, s_a + s_o + 3], resuming from out/ckpt/last if present.
+
+    Writes out/norm.json, out/config.json, out/metrics.jsonl (one line per epoch), out/ckpt/last.
+    stop_after: end after this many epochs in this call (tests of resumption).
+    """
+    c = cfg.cnmp
+    actions, gammas = np.asarray(actions, np.float32), np.asarray(gammas, np.float32)
+    G = cfg.model.s_a + cfg.model.s_o + 3
+    if actions.ndim != 3 or actions.shape[-1] != N_JOINTS:
+        raise TrainingError(f"cnmp: actions must be [N, T, {N_JOINTS}], got {actions.shape}")
+    if gammas.shape != (actions.shape[0], G):
+        raise TrainingError(f"cnmp: gammas must be [N={actions.shape[0]}, s_a + s_o + 3 = {G}], "
+                            f"got {gammas.shape}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    norm = TrajNorm.fit(actions)
+    (out / "norm.json").write_text(json.dumps(norm.to_dict()))
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+    data = jax.device_put({"trajs": norm.standardise(actions), "gammas": gammas})
+    n, T = actions.shape[:2]
+
+    graphdef, params, rest = nnx.split(CNMP(G, c, nnx.Rngs(c.seed)), nnx.Param, ...)
+    tx = optax.adam(c.lr)
+    opt_state = tx.init(params)
+    start = 0
+    mgr = ocp.CheckpointManager((out / "ckpt" / "last").resolve(),
+                                options=ocp.CheckpointManagerOptions(max_to_keep=1))
+    if mgr.latest_step() is not None:
+        template = {"params": params, "opt_state": opt_state, "epoch": 0}
+        state = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore(template))
+        params, opt_state, start = state["params"], state["opt_state"], int(state["epoch"])
+    _truncate_metrics(out / "metrics.jsonl", start)
+
+    def save(epoch):
+        mgr.save(epoch, args=ocp.args.StandardSave(
+            {"params": params, "opt_state": opt_state, "epoch": epoch}))
+        mgr.wait_until_finished()
+
+    epoch_fn = _epoch_runner(graphdef, tx, cfg, n, resolve_epoch_mode(cfg.train.epoch_mode))
+    end = c.epochs if stop_after is None else min(c.epochs, start + stop_after)
+    n_steps = -(-n // c.batch_size)
+    base_key = jax.random.key(c.seed)
+    bar = tqdm(range(start, end), initial=start, total=c.epochs, disable=not progress,
+               desc="train cnmp", unit="epoch")
+    with (out / "metrics.jsonl").open("a") as log:
+        for epoch in bar:
+            t0 = time.perf_counter()
+            params, opt_state, losses = epoch_fn(params, opt_state, rest, data,
+                                                 jax.random.fold_in(base_key, epoch))
+            losses = np.asarray(losses)
+            if not np.isfinite(losses).all():
+                step_i = int(np.argwhere(~np.isfinite(losses))[0, 0])
+                raise TrainingError(
+                    f"cnmp: NaN/inf loss at epoch {epoch}, step {step_i} (global step "
+                    f"{epoch * n_steps + step_i}); the last good checkpoint in "
+                    f"{out / 'ckpt' / 'last'} is kept")
+            log.write(json.dumps({"epoch": epoch + 1, "seconds": time.perf_counter() - t0,
+                                  "train_nll": float(losses.mean())}) + "\n")
+            log.flush()
+            bar.set_postfix(nll=f"{losses.mean():.4f}")
+            if (epoch + 1) % c.checkpoint_every == 0 or epoch + 1 == end:
+                save(epoch + 1)
+    bar.close()
+    if start >= end and mgr.latest_step() is None:
+        save(end)
+    return Controller(graphdef, params, rest, norm, T, cfg.model.s_o, cfg.model.s_a)
