@@ -1,0 +1,297 @@
+"""A* over an effect library with partial action executions (numpy + heapq, no JAX)."""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import itertools
+from typing import Any
+
+import numpy as np
+
+from symjax.planning.domain import (
+    DEFAULT_PARAMS,
+    PlanParams,
+    PlanResult,
+    Transitions,
+    check_start_goal,
+    execute_prediction,
+    in_bounds,
+    not_reached,
+    reached,
+    transitions,
+)
+
+__all__ = ["PlanParams", "PlanResult", "brute_force", "execute_prediction", "plan"]
+
+_BEAM = 32  # nodes per depth of the closest-end search run when the goal is not reached
+_SLACK = 1e-9  # round-off allowed when counting the steps still needed, never in the goal test
+
+
+@dataclasses.dataclass(frozen=True)
+class _Batch:
+    """Successors of one expanded node (all at `depth`), sorted by (f, h): pos [n, 3], g, h,
+    dist, m [n] (row of the transitions table)."""
+
+    parent: int
+    depth: int
+    pos: np.ndarray
+    g: np.ndarray
+    h: np.ndarray
+    dist: np.ndarray
+    m: np.ndarray
+
+
+def plan(
+    library: Any, allowed: Any, start: Any, goal: Any, params: PlanParams = DEFAULT_PARAMS
+) -> PlanResult:
+    """Cheapest plan `[(z_a, t), ...]` of at most d_max steps taking the object from start [3] to
+    within epsilon of goal [3], by A* over library [A, T, 3] restricted to allowed [A].
+
+    A node is a predicted position; its successors are p + library[z_a, t-1] for every allowed z_a
+    and min_t <= t <= T (one numpy operation per expansion), pruned to the bounds. A step costs
+    ||Δp|| + action_cost.
+
+    Heuristic: with gap = max(0, ||p - goal|| - epsilon) and L the longest move in the library,
+    h(p) = gap + action_cost * n(p), n(p) = ceil(gap / L) (0 when gap = 0). It is admissible: any
+    path into the goal ball travels at least `gap` and needs at least n(p) steps, each costing its
+    length plus action_cost; n = 0 reduces it to the plain max(0, ||p - goal|| - epsilon). It is
+    consistent: one step of length l <= L changes gap by at most l and n by at most 1, so
+    h(p) - h(p') <= l + action_cost = step cost. Popped f therefore never decreases and the first
+    goal popped is optimal. A successor whose n exceeds the steps left under d_max is dropped.
+
+    Closed set: position cell round(p / grid) -> smallest depth it was expanded at. A popped node
+    is skipped when its cell was expanded at a depth <= its own: with a consistent heuristic the
+    earlier node had no larger g (same cell, same h, popped first) and at least as many steps
+    left, so it dominates. The cell alone would not do under the depth bound: a cell reached first
+    cheaply but deep must be expanded again when reached later at a shallower depth. Points that
+    share a cell count as one position, so the plan is optimal up to the grid.
+
+    Nodes at depth d_max are goal-tested, never expanded. The search stops after max_expansions
+    expansions. If no plan reaches the goal, the result (reached=False, the reason in `message`)
+    is the end closest to the goal (ties: fewer steps) among the nodes A* generated and those of
+    a beam search that keeps the `_BEAM` nodes nearest the goal per depth: A* drops nodes that
+    cannot reach the goal ball, but they may still get closer to it. The beam is paid from what
+    is left of the budget, so `expansions` never exceeds max_expansions.
+    """
+    tr = transitions(library, allowed, params)
+    p0, goal = check_start_goal(start, goal, params)
+    d0 = float(np.linalg.norm(p0 - goal))
+    if d0 <= params.epsilon:
+        msg = "start already within epsilon of the goal: empty plan"
+        return PlanResult([], p0[None], True, d0, 0.0, 0, msg)
+
+    max_step = tr.max_step
+    node_parent: list[int] = []  # expanded nodes: parent node and the transitions row into them
+    node_m: list[int] = []
+    h0 = float(_heuristic(np.array([d0]), params.epsilon, params.action_cost, max_step)[0][0])
+    batches = [_Batch(-1, 0, p0[None], np.zeros(1), np.array([h0]), np.array([d0]), np.array([-1]))]
+    heap: list[tuple[float, float, int, int, int]] = [(h0, h0, 0, 0, 0)]
+    tie = itertools.count(1)
+    closed: dict[tuple[int, ...], int] = {}
+    best = (d0, 0, -1, -1)  # closest generated node: distance, depth, parent node, row
+    expansions, generated, budget_spent = 0, 0, False
+
+    while heap:
+        _, _, _, b, i = heapq.heappop(heap)
+        batch = batches[b]
+        if i + 1 < len(batch.g):  # the batch is sorted: its next member enters the open list now
+            f_next = batch.g[i + 1] + batch.h[i + 1]
+            heapq.heappush(heap, (f_next, batch.h[i + 1], next(tie), b, i + 1))
+        if batch.dist[i] <= params.epsilon:
+            steps, positions = _path(tr, node_parent, node_m, p0, batch.parent, batch.m[i])
+            msg = reached(len(steps), float(batch.dist[i]), expansions)
+            return PlanResult(
+                steps, positions, True, float(batch.dist[i]), float(batch.g[i]), expansions, msg
+            )
+        d = batch.depth
+        if d >= params.d_max:
+            continue
+        p = batch.pos[i]
+        cell = tuple(np.round(p / params.grid).astype(np.int64).tolist())
+        if closed.get(cell, params.d_max + 1) <= d:
+            continue
+        if expansions >= params.max_expansions:
+            budget_spent = True
+            break
+        closed[cell] = d
+        node_parent.append(batch.parent)
+        node_m.append(int(batch.m[i]))
+        node = len(node_m) - 1
+        expansions += 1
+
+        succ = p + tr.effects  # [M, 3]
+        ok = in_bounds(succ, params)
+        if not ok.any():
+            continue
+        m = np.flatnonzero(ok)
+        succ, g = succ[m], batch.g[i] + tr.cost[m]
+        dist = np.linalg.norm(succ - goal, axis=1)
+        generated += len(m)
+        k = int(np.argmin(dist))
+        if (dist[k], d + 1) < best[:2]:
+            best = (float(dist[k]), d + 1, node, int(m[k]))
+        h, need = _heuristic(dist, params.epsilon, params.action_cost, max_step)
+        keep = np.flatnonzero(need <= params.d_max - d - 1)
+        if len(keep) == 0:
+            continue
+        keep = keep[_cheapest_per_cell(succ[keep], g[keep], params.grid)]
+        order = keep[np.lexsort((h[keep], g[keep] + h[keep]))]
+        new = _Batch(node, d + 1, succ[order], g[order], h[order], dist[order], m[order])
+        batches.append(new)
+        heapq.heappush(heap, (new.g[0] + new.h[0], new.h[0], next(tie), len(batches) - 1, 0))
+
+    dist, depth, parent, row = best
+    rows = _rows(node_parent, node_m, parent, row)
+    width = min(_BEAM, (params.max_expansions - expansions) // max(1, params.d_max))
+    if generated and width:
+        beam_dist, beam_rows, beam_expansions = _closest_by_beam(tr, p0, goal, params, width)
+        expansions += beam_expansions
+        if (beam_dist, len(beam_rows)) < (dist, depth):
+            dist, rows = beam_dist, beam_rows
+    if budget_spent:
+        reason = f"budget of {params.max_expansions} expansions spent"
+    elif params.d_max == 0:
+        reason = "d_max = 0 allows no action"
+    elif generated == 0:
+        reason = "every allowed action leaves the planning bounds from the start"
+    else:
+        reason = (
+            f"no plan of at most {params.d_max} steps within the bounds gets within "
+            f"{100 * params.epsilon:.1f} cm"
+        )
+        if not in_bounds(goal, params):
+            reason += "; the goal lies outside the planning bounds"
+    steps = [(int(tr.action[r]), int(tr.t[r])) for r in rows]
+    positions, cost = _chain(p0, tr.effects[rows]), float(sum(tr.cost[rows]))
+    return PlanResult(steps, positions, False, dist, cost, expansions, not_reached(dist, reason))
+
+
+def _closest_by_beam(
+    tr: Transitions, p0: np.ndarray, goal: np.ndarray, params: PlanParams, width: int
+) -> tuple[float, list[int], int]:
+    """The in-bounds end nearest goal [3] found by keeping, at each depth up to d_max, the `width`
+    grid cells nearest the goal. Returns its distance, transitions rows and the expansions spent."""
+    M = len(tr.cost)
+    pos, rows = p0[None], np.zeros((1, 0), np.int64)
+    best: tuple[float, list[int]] = (float(np.linalg.norm(p0 - goal)), [])
+    expansions = 0
+    for _ in range(params.d_max):
+        expansions += len(pos)
+        succ = (pos[:, None, :] + tr.effects[None]).reshape(-1, 3)  # [n * M, 3]
+        ok = np.flatnonzero(in_bounds(succ, params))
+        if len(ok) == 0:
+            break
+        parent, m = np.divmod(ok, M)
+        succ = succ[ok]
+        dist = np.linalg.norm(succ - goal, axis=1)
+        keep = _cheapest_per_cell(succ, dist, params.grid)
+        keep = keep[np.argsort(dist[keep], kind="stable")[:width]]
+        pos, rows = succ[keep], np.concatenate([rows[parent[keep]], m[keep, None]], axis=1)
+        if dist[keep[0]] < best[0]:
+            best = (float(dist[keep[0]]), rows[0].tolist())
+    return best[0], best[1], expansions
+
+
+def _heuristic(
+    dist: np.ndarray, epsilon: float, action_cost: float, max_step: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """h [n] and the fewest steps still needed [n] for points at `dist` [n] from the goal."""
+    gap = np.maximum(0.0, dist - epsilon)
+    with np.errstate(divide="ignore"):  # a library that cannot move needs infinitely many steps
+        need = np.where(gap > 0, np.maximum(1, np.ceil(gap / max_step - _SLACK)), 0)
+    return gap + action_cost * need, need
+
+
+def _cheapest_per_cell(pos: np.ndarray, g: np.ndarray, grid: float) -> np.ndarray:
+    """Indices into pos [n, 3] keeping the lowest-g point of each grid cell (same depth)."""
+    cells = np.round(pos / grid).astype(np.int64)
+    order = np.lexsort((g, cells[:, 2], cells[:, 1], cells[:, 0]))
+    first = np.ones(len(order), bool)
+    first[1:] = np.any(np.diff(cells[order], axis=0) != 0, axis=1)
+    return order[first]
+
+
+def _rows(node_parent: list[int], node_m: list[int], parent: int, row: int) -> list[int]:
+    """Transitions rows from the root to the node made by `row` from expanded node `parent`."""
+    rows = [] if row < 0 else [row]
+    while parent >= 0 and node_m[parent] >= 0:
+        rows.append(node_m[parent])
+        parent = node_parent[parent]
+    return rows[::-1]
+
+
+def _path(
+    tr: Transitions,
+    node_parent: list[int],
+    node_m: list[int],
+    p0: np.ndarray,
+    parent: int,
+    row: int,
+) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """Steps [(z_a, t)] and positions [k+1, 3] from p0 [3], chained as the search summed them."""
+    rows = _rows(node_parent, node_m, parent, row)
+    return [(int(tr.action[r]), int(tr.t[r])) for r in rows], _chain(p0, tr.effects[rows])
+
+
+def brute_force(
+    library: Any,
+    allowed: Any,
+    start: Any,
+    goal: Any,
+    params: PlanParams = DEFAULT_PARAMS,
+    max_sequences: int = 2_000_000,
+) -> PlanResult:
+    """Reference for tests on tiny libraries: every in-bounds sequence of at most d_max steps,
+    level by level; returns the cheapest one ending within epsilon of the goal (ties: fewer steps),
+    else the one ending closest (ties: fewer steps). Same costs and bounds as `plan`; no budget."""
+    tr = transitions(library, allowed, params)
+    p0, goal = check_start_goal(start, goal, params)
+    M = len(tr.cost)
+    if sum(M**k for k in range(params.d_max + 1)) > max_sequences:
+        raise ValueError(f"{M} choices over d_max = {params.d_max} steps is too many to enumerate")
+    pos, g, rows = p0[None], np.zeros(1), np.zeros((1, 0), np.int64)
+    found: tuple[float, np.ndarray, float] | None = None  # cost, rows, distance
+    closest = (float(np.linalg.norm(p0 - goal)), rows[0])
+    expansions = 0
+    for depth in range(params.d_max + 1):
+        if len(pos) == 0:  # every sequence of this length leaves the bounds
+            break
+        dist = np.linalg.norm(pos - goal, axis=1)
+        hit = np.flatnonzero(dist <= params.epsilon)
+        if len(hit):
+            j = hit[np.argmin(g[hit])]
+            if found is None or g[j] < found[0]:
+                found = (float(g[j]), rows[j], float(dist[j]))
+        j = int(np.argmin(dist))
+        if dist[j] < closest[0]:
+            closest = (float(dist[j]), rows[j])
+        if depth == params.d_max:
+            break
+        expansions += len(pos)
+        succ = (pos[:, None, :] + tr.effects[None]).reshape(-1, 3)  # [N * M, 3]
+        ok = in_bounds(succ, params)
+        parent, m = np.divmod(np.flatnonzero(ok), M)
+        pos, g = succ[ok], g[parent] + tr.cost[m]
+        rows = np.concatenate([rows[parent], m[:, None]], axis=1)
+
+    chosen = found[1] if found is not None else closest[1]
+    steps = [(int(tr.action[r]), int(tr.t[r])) for r in chosen]
+    positions = _chain(p0, tr.effects[chosen])
+    if found is not None:
+        cost, _, dist = found
+        return PlanResult(
+            steps, positions, True, dist, cost, expansions, reached(len(steps), dist, expansions)
+        )
+    dist = closest[0]
+    cost = float(sum(tr.cost[chosen]))
+    reason = f"no plan of at most {params.d_max} steps within the bounds reaches it"
+    return PlanResult(steps, positions, False, dist, cost, expansions, not_reached(dist, reason))
+
+
+def _chain(p0: np.ndarray, effects: np.ndarray) -> np.ndarray:
+    """Positions [k+1, 3] from p0 [3] adding effects [k, 3] one at a time (as the search does)."""
+    positions = [p0]
+    for e in effects:
+        positions.append(positions[-1] + e)
+    return np.stack(positions)

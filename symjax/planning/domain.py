@@ -1,0 +1,185 @@
+"""Planning domain over an effect library: parameters, results, checked inputs, transitions."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanParams:
+    """A* settings; mirrors `symjax.config.PlanConfig` (bounds_z is planner-only).
+
+    Bounds are the box the object may be planned into (m, world frame); `grid` is the closed-set
+    cell (m); `min_t` the shortest partial execution (control points, 1-based).
+    """
+
+    d_max: int = 4
+    epsilon: float = 0.02
+    action_cost: float = 0.02
+    max_expansions: int = 20000
+    grid: float = 0.005
+    min_t: int = 1
+    bounds_x: tuple[float, float] = (0.25, 1.15)
+    bounds_y: tuple[float, float] = (-0.55, 0.55)
+    bounds_z: tuple[float, float] = (-0.05, 0.6)
+
+    def __post_init__(self):
+        checks = {
+            "d_max >= 0": self.d_max >= 0,
+            "epsilon >= 0": self.epsilon >= 0,
+            "action_cost >= 0 (the heuristic is admissible only then)": self.action_cost >= 0,
+            "max_expansions >= 0": self.max_expansions >= 0,
+            "grid > 0": self.grid > 0,
+            "min_t >= 1": self.min_t >= 1,
+        }
+        for name in ("bounds_x", "bounds_y", "bounds_z"):
+            lo, hi = getattr(self, name)
+            checks[f"{name} low < high"] = lo < hi
+        bad = [rule for rule, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"PlanParams breaks: {', '.join(bad)} (got {self})")
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> PlanParams:
+        """Copy the fields that `cfg` (a `PlanConfig` or any object) has; the rest keep defaults."""
+        kw: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            if hasattr(cfg, f.name):
+                value = getattr(cfg, f.name)
+                is_bounds = f.name.startswith("bounds")
+                kw[f.name] = tuple(float(v) for v in value) if is_bounds else value
+        return cls(**kw)
+
+    @property
+    def low(self) -> np.ndarray:
+        """Lower corner of the bounds, [3]."""
+        return np.array([self.bounds_x[0], self.bounds_y[0], self.bounds_z[0]])
+
+    @property
+    def high(self) -> np.ndarray:
+        """Upper corner of the bounds, [3]."""
+        return np.array([self.bounds_x[1], self.bounds_y[1], self.bounds_z[1]])
+
+
+DEFAULT_PARAMS = PlanParams()
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A plan `[(z_a, t), ...]` (t is the 1-based control point to execute z_a up to) and what the
+    library predicts for it: positions [len(steps)+1, 3], the first being the start."""
+
+    steps: list[tuple[int, int]]
+    positions: np.ndarray
+    reached: bool
+    distance: float  # ||positions[-1] - goal|| (m)
+    cost: float  # sum over steps of ||Δp|| + action_cost
+    expansions: int
+    message: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Transitions:
+    """The allowed (z_a, t) choices of a library, flattened: effects [M, 3] (m), cost [M],
+    action [M] (z_a), t [M] (1-based control point)."""
+
+    effects: np.ndarray
+    cost: np.ndarray
+    action: np.ndarray
+    t: np.ndarray
+
+    @property
+    def max_step(self) -> float:
+        """Longest single move (m): bounds how far the object can get in k steps."""
+        return float(np.linalg.norm(self.effects, axis=1).max())
+
+
+def check_library(library: Any) -> np.ndarray:
+    """The library as float64 [A, T, 3], or ValueError."""
+    lib = np.asarray(library, dtype=np.float64)
+    if lib.ndim != 3 or lib.shape[2] != 3 or lib.shape[0] == 0 or lib.shape[1] == 0:
+        raise ValueError(f"library must have shape [A, T, 3] with A, T >= 1, got {lib.shape}")
+    if not np.isfinite(lib).all():
+        raise ValueError(f"library holds {int((~np.isfinite(lib)).sum())} non-finite values")
+    return lib
+
+
+def check_point(x: Any, name: str) -> np.ndarray:
+    """A finite position [3] as float64, or ValueError."""
+    p = np.asarray(x, dtype=np.float64)
+    if p.shape != (3,):
+        raise ValueError(f"{name} must be a 3D position of shape [3], got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError(f"{name} must be finite, got {p}")
+    return p
+
+
+def in_bounds(points: np.ndarray, params: PlanParams) -> np.ndarray:
+    """Which points [N, 3] lie inside the bounds (edges included): [N] bool."""
+    return np.all((points >= params.low) & (points <= params.high), axis=-1)
+
+
+def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
+    """Flatten the allowed actions of library [A, T, 3] and their partial executions t >= min_t."""
+    lib = check_library(library)
+    A, T, _ = lib.shape
+    mask = np.asarray(allowed)
+    if mask.shape != (A,):
+        raise ValueError(f"allowed must be a [A] = [{A}] mask, got shape {mask.shape}")
+    if mask.dtype != bool:
+        if not np.isin(mask, (0, 1)).all():
+            raise ValueError("allowed must be a boolean mask over action symbols, not indices")
+        mask = mask.astype(bool)
+    if not mask.any():
+        raise ValueError("no allowed action: the support mask excludes every action symbol")
+    if params.min_t > T:
+        raise ValueError(f"min_t = {params.min_t} exceeds the library's T = {T} control points")
+    actions = np.flatnonzero(mask)
+    ts = np.arange(params.min_t, T + 1)
+    effects = lib[actions][:, params.min_t - 1 :, :].reshape(-1, 3)
+    cost = np.linalg.norm(effects, axis=1) + params.action_cost
+    return Transitions(effects, cost, np.repeat(actions, len(ts)), np.tile(ts, len(actions)))
+
+
+def check_start_goal(start: Any, goal: Any, params: PlanParams) -> tuple[np.ndarray, np.ndarray]:
+    """Start and goal as [3] float64; the start must lie inside the bounds."""
+    p0, goal = check_point(start, "start"), check_point(goal, "goal")
+    if not in_bounds(p0, params):
+        raise ValueError(
+            f"start {np.round(p0, 4).tolist()} lies outside the planning bounds "
+            f"x {params.bounds_x}, y {params.bounds_y}, z {params.bounds_z}"
+        )
+    return p0, goal
+
+
+def execute_prediction(library: Any, start: Any, steps: list[tuple[int, int]]) -> np.ndarray:
+    """Positions [k+1, 3] that library [A, T, 3] predicts for `steps` [(z_a, t)] from start [3]."""
+    lib = check_library(library)
+    A, T, _ = lib.shape
+    positions = [check_point(start, "start")]
+    for a, t in steps:
+        if not (0 <= a < A and 1 <= t <= T):
+            raise ValueError(f"step {(a, t)} outside the library's A = {A}, T = {T}")
+        positions.append(positions[-1] + lib[a, t - 1])
+    return np.stack(positions)
+
+
+def not_reached(distance: float, reason: str) -> str:
+    """The message of a plan that ends `distance` (m) from the goal."""
+    return f"goal not reached: closest plan ends {_length(distance)} away ({reason})"
+
+
+def reached(steps: int, distance: float, expansions: int) -> str:
+    """The message of a plan that reaches the goal."""
+    s = "" if steps == 1 else "s"
+    return (
+        f"reached in {steps} step{s}, {_length(distance)} from the goal ({expansions} expansions)"
+    )
+
+
+def _length(x: float) -> str:
+    """A distance in m as cm, or mm below 1 cm."""
+    return f"{100 * x:.1f} cm" if x >= 0.01 else f"{1000 * x:.1f} mm"

@@ -1,0 +1,222 @@
+"""A* over the effect library: optimality against brute force, bounds, budget, depth, inputs."""
+
+import dataclasses
+import subprocess
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from symjax.planning import PlanParams, brute_force, execute_prediction, plan
+
+START = np.array([0.7, 0.0, 0.02])
+# A cell this fine merges only the same point reached in different orders, so the grid cannot
+# cost A* optimality and its cost must equal brute force to round-off.
+EXACT = PlanParams(d_max=3, grid=1e-7)
+
+
+def random_library(rng: np.random.Generator, A: int, T: int, scale: float = 0.15) -> np.ndarray:
+    """Random effects [A, T, 3]: xy within ±scale, small z."""
+    lib = rng.uniform(-scale, scale, size=(A, T, 3))
+    lib[..., 2] *= 0.2
+    return lib
+
+
+def check_consistent(res, lib, start, goal, params: PlanParams) -> None:
+    """The result's positions are the library chained over its steps, inside the bounds."""
+    assert len(res.steps) <= params.d_max
+    np.testing.assert_array_equal(res.positions, execute_prediction(lib, start, res.steps))
+    assert np.all(res.positions >= params.low) and np.all(res.positions <= params.high)
+    assert res.distance == pytest.approx(np.linalg.norm(res.positions[-1] - goal), abs=1e-12)
+    assert res.reached == (res.distance <= params.epsilon)
+    assert all(params.min_t <= t <= lib.shape[1] for _, t in res.steps)
+
+
+def test_matches_brute_force():
+    rng = np.random.default_rng(0)
+    n_reached = 0
+    for trial in range(30):
+        A, T = int(rng.integers(3, 5)), 3
+        lib = random_library(rng, A, T)
+        allowed = rng.random(A) < 0.8
+        allowed[rng.integers(A)] = True
+        idx = np.flatnonzero(allowed)
+        if trial < 24:  # a sum of library entries: reachable unless the way leaves the bounds
+            k = int(rng.integers(1, 4))
+            goal = START + sum(lib[rng.choice(idx), rng.integers(T)] for _ in range(k))
+        else:
+            goal = START + rng.uniform(-0.3, 0.3, 3) * np.array([1, 1, 0.1])
+        fast = plan(lib, allowed, START, goal, EXACT)
+        ref = brute_force(lib, allowed, START, goal, EXACT)
+        assert fast.reached == ref.reached, (trial, fast.message, ref.message)
+        if ref.reached:
+            n_reached += 1
+            assert fast.cost == pytest.approx(ref.cost, abs=1e-9), trial
+        assert all(allowed[a] for a, _ in fast.steps)
+        check_consistent(fast, lib, START, goal, EXACT)
+        check_consistent(ref, lib, START, goal, EXACT)
+    assert n_reached >= 20
+
+
+def test_default_grid_never_beats_brute_force():
+    rng = np.random.default_rng(1)
+    params = PlanParams(d_max=3)
+    for _ in range(10):
+        lib = random_library(rng, 4, 3)
+        allowed = np.ones(4, bool)
+        goal = START + lib[rng.integers(4), rng.integers(3)] + lib[rng.integers(4), 2]
+        fast, ref = (
+            plan(lib, allowed, START, goal, params),
+            brute_force(lib, allowed, START, goal, params),
+        )
+        assert fast.reached and ref.reached
+        assert fast.cost >= ref.cost - 1e-9
+
+
+def test_start_within_epsilon_is_empty_plan():
+    lib = random_library(np.random.default_rng(2), 3, 3)
+    res = plan(lib, np.ones(3, bool), START, START + [0.01, 0, 0])
+    assert res.reached and res.steps == [] and res.cost == 0.0 and res.positions.shape == (1, 3)
+
+
+def test_unreachable_goal_returns_closest_plan():
+    lib = np.array([[[0.1, 0.0, 0.0]], [[0.0, 0.1, 0.0]]])  # two unit moves, T = 1
+    params = PlanParams(d_max=2)
+    goal = START + [0.4, 0.3, 0.0]
+    res = plan(lib, np.ones(2, bool), START, goal, params)
+    assert not res.reached and len(res.steps) == 2
+    assert res.distance == pytest.approx(np.linalg.norm([0.2, 0.3]))
+    assert res.distance < np.linalg.norm(goal - START)
+    assert "goal not reached" in res.message and "2 steps" in res.message
+    check_consistent(res, lib, START, goal, params)
+    ref = brute_force(lib, np.ones(2, bool), START, goal, params)
+    assert ref.distance == pytest.approx(res.distance)
+
+
+def test_depth_bound():
+    lib = np.array([[[0.1, 0.0, 0.0]]])
+    goal = START + [0.3, 0.0, 0.0]
+    short = plan(lib, np.ones(1, bool), START, goal, PlanParams(d_max=2, epsilon=0.01))
+    assert not short.reached and short.steps == [(0, 1)] * 2
+    assert short.distance == pytest.approx(0.1)
+    ok = plan(lib, np.ones(1, bool), START, goal, PlanParams(d_max=3, epsilon=0.01))
+    assert ok.reached and ok.steps == [(0, 1)] * 3
+    assert ok.cost == pytest.approx(3 * (0.1 + 0.02))
+    assert "reached in 3 steps" in ok.message
+
+
+def test_budget():
+    rng = np.random.default_rng(3)
+    lib = random_library(rng, 8, 10)
+    goal = START + [0.21, -0.33, 0.0]
+    params = PlanParams(
+        epsilon=1e-4, max_expansions=3
+    )  # an exact hit is (almost surely) impossible
+    res = plan(lib, np.ones(8, bool), START, goal, params)
+    assert not res.reached and res.expansions <= 3 and "budget" in res.message
+    assert 1 <= len(res.steps) <= params.d_max
+    check_consistent(res, lib, START, goal, params)
+    res = plan(lib, np.ones(8, bool), START, goal, dataclasses.replace(params, max_expansions=50))
+    assert res.expansions <= 50
+
+
+def test_bounds_prune_the_only_way():
+    # a then b or b then a both end at the goal, but either first step leaves x in [0.25, 1.15]
+    lib = np.array([[[0.2, 0.1, 0.0]], [[-0.8, 0.1, 0.0]]])
+    start = np.array([1.0, 0.0, 0.02])
+    goal = start + lib[0, 0] + lib[1, 0]
+    res = plan(lib, np.ones(2, bool), start, goal, PlanParams(d_max=2))
+    assert not res.reached and "every allowed action leaves the planning bounds" in res.message
+    assert res.steps == [] and res.positions.shape == (1, 3)
+    assert not brute_force(lib, np.ones(2, bool), start, goal, PlanParams(d_max=2)).reached
+    wide = PlanParams(d_max=2, bounds_x=(0.0, 1.5))
+    res = plan(lib, np.ones(2, bool), start, goal, wide)
+    assert res.reached and sorted(a for a, _ in res.steps) == [0, 1]
+
+
+def test_disallowed_actions_never_used():
+    lib = np.array([[[0.2, 0.0, 0.0]], [[0.1, 0.0, 0.0]]])  # a0 in one step, a1 in two
+    goal = START + [0.2, 0.0, 0.0]
+    assert plan(lib, np.array([True, True]), START, goal).steps == [(0, 1)]
+    assert plan(lib, np.array([False, True]), START, goal).steps == [(1, 1), (1, 1)]
+    rng = np.random.default_rng(4)
+    lib = random_library(rng, 6, 5)
+    allowed = np.array([True, False, True, False, False, True])
+    for _ in range(10):
+        goal = START + rng.uniform(-0.3, 0.3, 3) * np.array([1, 1, 0.1])
+        res = plan(lib, allowed, START, goal)
+        assert all(allowed[a] for a, _ in res.steps)
+
+
+def test_partial_execution():
+    T = 10
+    lib = np.zeros((2, T, 3))
+    lib[0] = np.linspace(0.02, 0.2, T)[:, None] * [1.0, 0.0, 0.0]  # a straight 20 cm push
+    lib[1] = [0.0, 0.2, 0.0]
+    goal = START + [0.1, 0.0, 0.0]  # half of the push
+    res = plan(lib, np.ones(2, bool), START, goal, PlanParams(epsilon=0.005))
+    assert res.reached and res.steps == [(0, 5)]
+    assert res.positions[-1] == pytest.approx(goal)
+    late = plan(lib, np.ones(2, bool), START, goal, PlanParams(epsilon=0.005, min_t=6))
+    assert not late.reached and all(t >= 6 for _, t in late.steps)
+
+
+def test_input_validation():
+    lib, ok = np.zeros((2, 3, 3)), np.ones(2, bool)
+    lib[0, :, 0] = 0.1
+    cases = [
+        (dict(library=np.zeros((2, 3))), "shape"),
+        (dict(library=np.zeros((2, 3, 2))), "shape"),
+        (dict(library=np.where(lib == 0.1, np.nan, lib)), "non-finite"),
+        (dict(allowed=np.ones(3, bool)), "allowed"),
+        (dict(allowed=np.array([0, 2])), "allowed"),
+        (dict(allowed=np.zeros(2, bool)), "no allowed action"),
+        (dict(start=[0.7, 0.0]), "start"),
+        (dict(goal=[0.7, np.nan, 0.0]), "goal"),
+        (dict(start=[0.1, 0.0, 0.0]), "outside the planning bounds"),
+        (dict(params=PlanParams(min_t=4)), "min_t"),
+    ]
+    base = dict(library=lib, allowed=ok, start=START, goal=START + [0.2, 0, 0], params=PlanParams())
+    for change, match in cases:
+        with pytest.raises(ValueError, match=match):
+            plan(**{**base, **change})
+    with pytest.raises(ValueError, match="grid"):
+        PlanParams(grid=0.0)
+    with pytest.raises(ValueError, match="bounds_x"):
+        PlanParams(bounds_x=(1.0, 0.5))
+
+
+def test_from_config():
+    cfg = types.SimpleNamespace(d_max=3, epsilon=0.01, bounds_x=[0.3, 1.0], drift_delta=0.03)
+    p = PlanParams.from_config(cfg)
+    assert (p.d_max, p.epsilon, p.bounds_x, p.grid) == (3, 0.01, (0.3, 1.0), PlanParams.grid)
+    from symjax.config import PlanConfig
+
+    real = PlanConfig()
+    p = PlanParams.from_config(real)
+    assert (p.d_max, p.max_expansions, p.bounds_y) == (
+        real.d_max,
+        real.max_expansions,
+        real.bounds_y,
+    )
+
+
+def test_no_jax_import():
+    code = "import sys, symjax.planning.astar, symjax.planning; assert 'jax' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_paper_sized_library_plans():
+    """32 actions x 50 control points of smooth 20 cm moves: a two-step goal is reached (this
+    takes tens of ms; no timing assertion)."""
+    rng = np.random.default_rng(5)
+    A, T = 32, 50
+    direction = rng.normal(size=(A, 3)) * [1.0, 1.0, 0.1]
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    lib = 0.2 * direction[:, None, :] * np.linspace(0, 1, T + 1)[1:, None]
+    goal = START + lib[3, 30] + lib[17, 40]
+    res = plan(lib, np.ones(A, bool), START, goal)
+    assert res.reached and 1 <= len(res.steps) <= 2
+    assert res.expansions < 2000
+    check_consistent(res, lib, START, goal, PlanParams())
