@@ -25,6 +25,7 @@ class SimConfig:
     depth_size: int = 64
     camera_height: float = 0.5  # m above the table, looking down at the object
     camera_fovy: float = 30.0  # degrees: a 27 cm square of table at 0.5 m
+    epilogue_points: int = 15  # partial execution: open, lift straight up, settle (control points)
 
     @property
     def n_sub(self) -> int:
@@ -107,6 +108,9 @@ class PlanConfig:
     bounds_x: tuple[float, float] = (0.25, 1.15)  # table area the object may be planned into (m)
     bounds_y: tuple[float, float] = (-0.55, 0.55)
     drift_delta: float = 0.03  # replan when the object is this far from the library's prediction
+    tests_per_object: int = 100  # per task and run
+    runs: int = 3  # independent test sets (seeds) per object and task
+    task_objects: tuple[str, ...] = ("ball", "cube", "block_x", "block_y", "block_z")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,7 +137,7 @@ def _debug() -> Config:
                           checkpoint_every=1),
         cnmp=CnmpConfig(encoder_hidden=(16,), decoder_hidden=(16,), epochs=2, batch_size=4,
                         checkpoint_every=1),
-        plan=PlanConfig(max_expansions=500),
+        plan=PlanConfig(max_expansions=500, tests_per_object=2, runs=1, task_objects=("cube",)),
     )
 
 
@@ -143,6 +147,7 @@ def _quick() -> Config:
         train=TrainConfig(epochs=60, stage1_epochs=20, lr=1e-3, test_size=200, seeds=(0,),
                           checkpoint_every=10),
         cnmp=CnmpConfig(epochs=60, checkpoint_every=20),
+        plan=PlanConfig(tests_per_object=20, runs=1),
     )
 
 

@@ -1,0 +1,82 @@
+"""Table II: Task 1 (reposition) error and Task 2 (stack) success per seen object, ours, beside the
+paper's numbers. Trains (or resumes) the `ours` effect network, its library and CNMP, then plans
+and executes every test on the physics backend.
+
+Run: python -m experiments.table2_planning --preset quick --data data/quick --out runs/quick/plan
+Paper (ours): Task 1 error cube 4.49, block_x 4.78, block_y 5.82, block_z 5.17 cm;
+Task 2 success cube 55, block_x 40, block_y 45, block_z 70 %.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from symjax.config import Config
+from symjax.data.dataset import load_dataset
+
+PAPER_TASK1_CM = {"cube": 4.49, "block_x": 4.78, "block_y": 5.82, "block_z": 5.17}
+PAPER_TASK2_PCT = {"cube": 55.0, "block_x": 40.0, "block_y": 45.0, "block_z": 70.0}
+
+
+def _summary(values: list[float]) -> dict:
+    v = np.asarray(values, np.float64)
+    return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
+            "runs": [float(x) for x in v]}
+
+
+def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto",
+         progress: bool = True) -> dict:
+    from symjax.agent import build_agent
+    from symjax.run_tasks import object_symbol, run_task
+    from symjax.train.loop import train_variant
+
+    out = Path(out)
+    ds = load_dataset(data)
+    trained = train_variant(cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1],
+                            progress=progress)
+    agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
+    t1, t2, detail = {}, {}, {}
+    for obj in cfg.plan.task_objects:
+        z_o = object_symbol(trained, obj, cfg)
+        err, succ, replans = [], [], []
+        for run in range(cfg.plan.runs):
+            r1 = run_task(cfg, 1, obj, z_o, agent.library, agent.controller,
+                          cfg.plan.tests_per_object, seed=run, backend=backend)
+            r2 = run_task(cfg, 2, obj, z_o, agent.library, agent.controller,
+                          cfg.plan.tests_per_object, seed=run, backend=backend)
+            err.append(float(r1["errors_cm"].mean()))
+            succ.append(100.0 * float(r2["success"].mean()))
+            replans.append(float(np.mean(np.r_[r1["replans"], r2["replans"]])))
+            if run == 0:
+                detail[obj] = {"z_o": z_o, "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
+                               "task1_reached_in_plan": [bool(e.plan.reached or e.replans)
+                                                         for e in r1["episodes"]],
+                               "task2_success": r2["success"].tolist()}
+        t1[obj] = {"ours": _summary(err)}
+        t2[obj] = {"ours": _summary(succ)}
+        detail[obj]["mean_replans"] = float(np.mean(replans))
+    res = {"schema_version": 1, "preset": cfg.preset, "task1_error_cm": t1, "task2_success_pct": t2,
+           "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
+           "tests_per_object": cfg.plan.tests_per_object, "runs": cfg.plan.runs, "detail": detail}
+    (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    return res
+
+
+if __name__ == "__main__":
+    import argparse
+
+    from symjax.config import get_config
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--backend", default="auto")
+    a = ap.parse_args()
+    r = main(get_config(a.preset), a.data, a.out, a.backend)
+    for obj in r["task1_error_cm"]:
+        print(f"{obj:<10} task1 {r['task1_error_cm'][obj]['ours']['mean']:6.2f} cm   "
+              f"task2 {r['task2_success_pct'][obj]['ours']['mean']:5.1f} %")

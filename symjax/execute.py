@@ -1,0 +1,117 @@
+"""Plan execution: CNMP trajectories truncated at t plus the epilogue, batched physics, drift replans.
+
+Between two steps the arm is put back at its home pose with the object where the last step left it
+(the epilogue has already opened the gripper and lifted the tool clear), so every generated
+trajectory starts, like every demonstration, from home.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+
+from symjax.config import Config
+from symjax.library import EffectLibrary
+from symjax.planning.astar import PlanParams, PlanResult, plan
+from symjax.sim.scene import GRIPPER_OPEN, Q_HOME, Scene
+
+HOME_CTRL = np.array(Q_HOME + (GRIPPER_OPEN,), np.float32)
+
+
+@dataclasses.dataclass
+class Episode:
+    """What happened in one test: the steps executed, where the object was after each, replans."""
+
+    goal: np.ndarray
+    plan: PlanResult
+    executed: list = dataclasses.field(default_factory=list)  # [(z_a, t)]
+    positions: list = dataclasses.field(default_factory=list)  # measured, first = start
+    predicted: list = dataclasses.field(default_factory=list)  # library prediction after each step
+    replans: int = 0
+    cursor: int = 0
+
+    @property
+    def final(self) -> np.ndarray:
+        return self.positions[-1]
+
+    def next_step(self):
+        return self.plan.steps[self.cursor] if self.cursor < len(self.plan.steps) else None
+
+
+@functools.lru_cache(maxsize=4)
+def _partial_fn(n_epilogue: int):
+    import jax
+
+    from symjax.sim.primitives import partial_execution
+
+    return jax.jit(jax.vmap(lambda c, t: partial_execution(c, t, n_epilogue)))
+
+
+def safe_plan(E, allowed, start, goal, params: PlanParams) -> PlanResult:
+    """plan(), except that a start the planner refuses (e.g. the object fell off the planning area)
+    ends the episode with an empty plan that says why, instead of aborting the whole batch."""
+    try:
+        return plan(E, allowed, start, goal, params)
+    except ValueError as exc:
+        start = np.asarray(start, np.float64)
+        return PlanResult([], start[None], False, float(np.linalg.norm(start - goal)), 0.0, 0,
+                          f"not planned: {exc}")
+
+
+def needs_replan(measured: np.ndarray, expected: np.ndarray, delta: float) -> bool:
+    """The drift test before a step: has the object left the library's prediction by more than delta?"""
+    return bool(np.linalg.norm(np.asarray(measured) - np.asarray(expected)) > delta)
+
+
+def execute(cfg: Config, scene: Scene, engine, controller, library: EffectLibrary, z_o: int,
+            start_qpos: np.ndarray, goals: np.ndarray) -> list[Episode]:
+    """Plan and execute one test per row of start_qpos [B, nq] / goals [B, 3], all episodes of the
+    batch stepping together through the physics engine. Returns one Episode per test."""
+    params = PlanParams.from_config(cfg.plan)
+    E, allowed = library.for_object(z_o), library.allowed(z_o)
+    q = scene.obj_qpos
+    qpos = np.array(start_qpos, np.float64)
+    episodes = []
+    for b in range(len(qpos)):
+        p0 = qpos[b, q : q + 3].copy()
+        ep = Episode(goals[b], safe_plan(E, allowed, p0, goals[b], params))
+        ep.positions.append(p0)
+        ep.predicted.append(p0)
+        episodes.append(ep)
+    partial = _partial_fn(cfg.sim.epilogue_points)
+    for k in range(cfg.plan.d_max):
+        for ep in episodes:  # drift check, then replan with the depth that is left
+            if k > 0 and ep.next_step() is not None and needs_replan(
+                ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta
+            ):
+                left = dataclasses.replace(params, d_max=cfg.plan.d_max - k)
+                ep.plan, ep.cursor = safe_plan(E, allowed, ep.final, ep.goal, left), 0
+                ep.replans += 1
+        active = [i for i, ep in enumerate(episodes) if ep.next_step() is not None]
+        if not active:
+            break
+        steps = [episodes[i].next_step() for i in active]
+        z_a = np.array([s[0] for s in steps])
+        t = np.array([s[1] for s in steps])
+        p_now = np.stack([episodes[i].final for i in active])
+        traj = controller.trajectory(z_o, z_a, p_now, HOME_CTRL)  # [nA, T, 7]
+        ctrl = np.asarray(partial(np.asarray(traj, np.float32), t))
+        # every episode runs (inactive ones hold still) so MJX sees one batch shape
+        full = np.broadcast_to(HOME_CTRL, (len(qpos),) + ctrl.shape[1:]).copy()
+        full[active] = ctrl
+        start = np.stack([scene.home_qpos() for _ in qpos])
+        start[:, q : q + 7] = qpos[:, q : q + 7]
+        if scene.target_qpos is not None:
+            tq = scene.target_qpos
+            start[:, tq : tq + 7] = qpos[:, tq : tq + 7]
+        roll = engine.run(start, full)
+        for j, i in enumerate(active):
+            ep = episodes[i]
+            qpos[i] = roll.qpos[i]
+            ep.positions.append(np.asarray(roll.qpos[i, q : q + 3], np.float64))
+            ep.predicted.append(ep.plan.positions[ep.cursor + 1])
+            ep.executed.append(tuple(int(x) for x in steps[j]))
+            ep.cursor += 1
+    return episodes

@@ -1,0 +1,72 @@
+"""Execution: a debug-preset Task 1 episode end to end on the cpu backend; drift triggers replans."""
+
+import dataclasses
+
+import numpy as np
+
+from symjax.execute import execute, needs_replan
+from symjax.library import EffectLibrary
+from symjax.sim.backends import Rollout
+from symjax.sim.scene import build_scene
+
+
+def test_needs_replan_threshold():
+    assert needs_replan([0.0, 0, 0], [0.031, 0, 0], 0.03)
+    assert not needs_replan([0.0, 0, 0], [0.029, 0, 0], 0.03)
+
+
+class PushAlongX:
+    """A stand-in engine: every executed step moves the object +10 cm in x, whatever was planned."""
+
+    def __init__(self, scene):
+        self.scene = scene
+
+    def run(self, qpos, ctrl):
+        q = self.scene.obj_qpos
+        out = np.array(qpos)
+        out[:, q] += 0.10
+        return Rollout(np.zeros((len(qpos), ctrl.shape[1], 1)), out, np.zeros((len(qpos), 3)))
+
+
+class HomeController:
+    def trajectory(self, z_o, z_a, p0, theta0):
+        return np.broadcast_to(theta0, (len(np.atleast_1d(z_a)), 5, 7)).astype(np.float32)
+
+
+def test_drift_above_delta_triggers_a_replan(debug_cfg):
+    scene = build_scene("cube")
+    E = np.zeros((1, 2, 5, 3), np.float32)
+    E[0, 0, :, 1] = np.linspace(0.02, 0.10, 5)  # action 0 moves +y, action 1 moves -y
+    E[0, 1, :, 1] = -np.linspace(0.02, 0.10, 5)
+    lib = EffectLibrary(E, np.full((1, 2), 10), threshold=1)
+    cfg = dataclasses.replace(debug_cfg, sim=dataclasses.replace(debug_cfg.sim, epilogue_points=3))
+    start = scene.home_qpos([0.6, 0.0])[None]
+    goal = np.array([[0.6, 0.30, scene.rest_z]])
+    (ep,) = execute(cfg, scene, PushAlongX(scene), HomeController(), lib, 0, start, goal)
+    assert ep.replans >= 1  # the object went +x, the library said +y
+    assert len(ep.executed) <= cfg.plan.d_max
+    np.testing.assert_allclose(ep.positions[1][0] - ep.positions[0][0], 0.10)
+
+
+def test_task1_episode_end_to_end_cpu(debug_cfg, tmp_path):
+    from symjax.agent import build_agent
+    from symjax.data.collect import collect
+    from symjax.data.dataset import load_dataset
+    from symjax.run_tasks import object_symbol, run_task
+    from symjax.train.loop import train_variant
+
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu"),
+        plan=dataclasses.replace(debug_cfg.plan, support_threshold=1))
+    collect(cfg, tmp_path / "ds", progress=False)
+    ds = load_dataset(tmp_path / "ds")
+    tr = train_variant(cfg, ds, "ours", tmp_path / "tr", seeds=(0,), progress=False)
+    agent = build_agent(cfg, ds, tr, tmp_path / "agent", progress=False)
+    z_o = object_symbol(tr, "cube", cfg)
+    res = run_task(cfg, 1, "cube", z_o, agent.library, agent.controller, n=2, seed=0, backend="cpu")
+    assert res["errors_cm"].shape == (2,) and np.isfinite(res["errors_cm"]).all()
+    for ep in res["episodes"]:
+        assert len(ep.positions) == len(ep.executed) + 1 <= cfg.plan.d_max + 1
+        assert np.isfinite(np.stack(ep.positions)).all()
+    res2 = run_task(cfg, 2, "cube", z_o, agent.library, agent.controller, n=2, seed=0, backend="cpu")
+    assert res2["success"].dtype == bool and res2["success"].shape == (2,)
