@@ -17,7 +17,7 @@
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" material="floor_mat"
           contype="0" conaffinity="0" group="2"/>
     <geom name="table" type="box" size="0.65 0.75 0.02" pos="0.75 0 -0.02" material="table_mat"
-          contype="1" conaffinity="1" group="1" condim="4" friction="0.8 0.005 0.0001"
+          contype="1" conaffinity="3" group="1" condim="4" friction="0.8 0.005 0.0001"
           solref="0.01 1" solimp="0.95 0.99 0.001"/>
     <camera name="depth_cam" mode="fixed" pos="0.7 0 0.6" xyaxes="0 -1 0 1 0 0" fovy="30"/>
     <camera name="overview" pos="2.0 -1.4 1.2" xyaxes="0.6 0.8 0 -0.35 0.26 0.9" fovy="45"/>

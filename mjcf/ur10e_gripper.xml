@@ -1,9 +1,8 @@
 <!-- UR10e from primitive geoms (kinematics = UR10e DH, link masses and limits from the datasheet)
      with a parallel-jaw gripper: wrist force/torque site, two slide fingers, touch sites on both pads.
      Touch sites are thin slabs on the inner pad faces (not the pad bottoms), so they read
-     what is held, not what a pad presses on. Only the gripper collides, and only with objects (arm links are contype 0; the table has
-     conaffinity 1): exploration never brings it to the table, and MJX computes every candidate pair
-     at every step, so the three box-box pad/palm-table pairs would cost ~40% of the collision work. -->
+     what is held, not what a pad presses on. Only the gripper collides (arm links are contype 0), with objects and the table: generated
+     (CNMP) trajectories can reach below the table top, and the table must stop them. -->
 <mujoco model="ur10e_gripper">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="1" solver="Newton"
@@ -24,7 +23,7 @@
       </default>
     </default>
     <default class="gripper">
-      <geom contype="2" conaffinity="0" group="3" condim="4" solref="0.01 1" solimp="0.95 0.99 0.001"
+      <geom contype="2" conaffinity="1" group="3" condim="4" solref="0.01 1" solimp="0.95 0.99 0.001"
             friction="1.5 0.005 0.0001" rgba="0.15 0.15 0.17 1"/>
       <joint type="slide" range="0 0.055" armature="0.01" damping="2"/>
       <position ctrlrange="0 0.055" kp="300" kv="10" forcerange="-40 40"/>

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+import numpy as np
 import sys
 from pathlib import Path
 
@@ -65,6 +67,42 @@ def cmd_train(args, cfg: Config) -> None:
         print(f"  paired t-test ours vs {v}: p = {p:.3g}")
 
 
+def cmd_cnmp(args, cfg: Config) -> None:
+    from experiments.cnmp_eval import main
+
+    res = main(cfg, args.data, args.out, backend=cfg.collect.backend, progress=not args.quiet)
+    print(f"CNMP on {res['rows']} held-out interactions: joint error {res['trajectory_error_rad']:.4f} "
+          f"rad; executed, the object ends {res['physical_effect_error_cm']:.2f} cm (L1, mean over "
+          "time) from the recorded effect")
+
+
+def cmd_plan(args, cfg: Config) -> None:
+    from symjax.agent import build_agent
+    from symjax.data.dataset import load_dataset
+    from symjax.run_tasks import object_symbol, run_task
+    from symjax.sim.objects import resolve_object
+    from symjax.train.loop import train_variant
+
+    obj = resolve_object(args.object)  # unknown names fail before any training
+    ds = load_dataset(args.data)
+    out = Path(args.out)
+    trained = train_variant(cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1],
+                            progress=not args.quiet)
+    agent = build_agent(cfg, ds, trained, out / "agent", progress=not args.quiet)
+    z_o = object_symbol(trained, args.object, cfg)
+    res = run_task(cfg, args.task, args.object, z_o, agent.library, agent.controller, 1,
+                   seed=args.seed, backend=cfg.collect.backend)
+    ep = res["episodes"][0]
+    print(f"{obj.name}: object symbol z_o={z_o}; task {args.task}; goal {np.round(ep.goal, 3)}")
+    print(f"plan: {ep.plan.message}; executed {ep.executed}, {ep.replans} replans")
+    for k, (pred, meas) in enumerate(zip(ep.predicted, ep.positions, strict=True)):
+        print(f"  after step {k}: predicted {np.round(pred, 3)}  reached {np.round(meas, 3)}")
+    if args.task == 1:
+        print(f"error {res['errors_cm'][0]:.2f} cm")
+    else:
+        print("stacked" if res["success"][0] else "not stacked")
+
+
 def cmd_bench(args, cfg: Config) -> None:
     from symjax.bench import run_bench
 
@@ -109,6 +147,19 @@ def build_parser() -> argparse.ArgumentParser:
                    default=None, help="default: all three")
     t.add_argument("--seeds", type=int, nargs="+", default=None)
     t.set_defaults(func=cmd_train)
+
+    cn = sub.add_parser("cnmp", help="train the CNMP controller and measure it (resumable)")
+    common(cn, "runs/quick/plan")
+    cn.add_argument("--data", required=True)
+    cn.set_defaults(func=cmd_cnmp)
+
+    pl = sub.add_parser("plan", help="plan and execute one Task 1 / Task 2 test")
+    common(pl, "runs/quick/plan")
+    pl.add_argument("--data", required=True)
+    pl.add_argument("--task", type=int, choices=[1, 2], default=1)
+    pl.add_argument("--object", default="cube", help="object name or MJCF path")
+    pl.add_argument("--seed", type=int, default=0)
+    pl.set_defaults(func=cmd_plan)
 
     b = sub.add_parser(
         "bench", help="measure speed on this machine -> results/bench/<machine>.json"

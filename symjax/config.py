@@ -85,7 +85,8 @@ class CnmpConfig:
     encoder_hidden: tuple[int, ...] = (128, 128, 128)
     decoder_hidden: tuple[int, ...] = (128, 128, 128)
     min_std: float = 0.01  # on standardised joint angles
-    max_context: int = 5  # observations per sample: uniform on 1..max_context
+    max_context: int = 1  # observations per sample (the first at t = 0): uniform on 1..max_context;
+    # 1 trains exactly the inference condition (only the shared start pose is known)
     n_targets: int = 8  # query points per sample and step
     lr: float = 1e-3
     epochs: int = 300
@@ -101,7 +102,7 @@ class PlanConfig:
     d_max: int = 4
     epsilon: float = 0.02  # goal margin (m)
     action_cost: float = 0.02  # m-equivalent added per action, so shorter plans win ties
-    max_expansions: int = 20000
+    max_expansions: int = 2000  # A* budget; the closest plan is returned when it runs out
     grid: float = 0.005  # closed-set cell (m)
     support_threshold: int = 3  # (z_o, z_a) pairs seen fewer times in training are not planned with
     min_t: int = 1  # shortest partial execution (control points)
@@ -146,8 +147,8 @@ def _quick() -> Config:
         preset="quick",
         train=TrainConfig(epochs=60, stage1_epochs=20, lr=1e-3, test_size=200, seeds=(0,),
                           checkpoint_every=10),
-        cnmp=CnmpConfig(epochs=60, checkpoint_every=20),
-        plan=PlanConfig(tests_per_object=20, runs=1),
+        cnmp=CnmpConfig(epochs=300, checkpoint_every=100),
+        plan=PlanConfig(tests_per_object=20, runs=1, max_expansions=1000),
     )
 
 

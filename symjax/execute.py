@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import time
 
 import numpy as np
 
@@ -31,6 +32,7 @@ class Episode:
     predicted: list = dataclasses.field(default_factory=list)  # library prediction after each step
     replans: int = 0
     cursor: int = 0
+    plan_ms: list = dataclasses.field(default_factory=list)  # wall time of each (re)plan
 
     @property
     def final(self) -> np.ndarray:
@@ -49,15 +51,20 @@ def _partial_fn(n_epilogue: int):
     return jax.jit(jax.vmap(lambda c, t: partial_execution(c, t, n_epilogue)))
 
 
-def safe_plan(E, allowed, start, goal, params: PlanParams) -> PlanResult:
+def safe_plan(E, allowed, start, goal, params: PlanParams, times: list | None = None) -> PlanResult:
     """plan(), except that a start the planner refuses (e.g. the object fell off the planning area)
-    ends the episode with an empty plan that says why, instead of aborting the whole batch."""
+    ends the episode with an empty plan that says why, instead of aborting the whole batch.
+    The planning wall time (ms) is appended to `times`."""
+    t0 = time.perf_counter()
     try:
         return plan(E, allowed, start, goal, params)
     except ValueError as exc:
         start = np.asarray(start, np.float64)
         return PlanResult([], start[None], False, float(np.linalg.norm(start - goal)), 0.0, 0,
                           f"not planned: {exc}")
+    finally:
+        if times is not None:
+            times.append(1000 * (time.perf_counter() - t0))
 
 
 def needs_replan(measured: np.ndarray, expected: np.ndarray, delta: float) -> bool:
@@ -76,7 +83,8 @@ def execute(cfg: Config, scene: Scene, engine, controller, library: EffectLibrar
     episodes = []
     for b in range(len(qpos)):
         p0 = qpos[b, q : q + 3].copy()
-        ep = Episode(goals[b], safe_plan(E, allowed, p0, goals[b], params))
+        times: list = []
+        ep = Episode(goals[b], safe_plan(E, allowed, p0, goals[b], params, times), plan_ms=times)
         ep.positions.append(p0)
         ep.predicted.append(p0)
         episodes.append(ep)
@@ -87,7 +95,7 @@ def execute(cfg: Config, scene: Scene, engine, controller, library: EffectLibrar
                 ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta
             ):
                 left = dataclasses.replace(params, d_max=cfg.plan.d_max - k)
-                ep.plan, ep.cursor = safe_plan(E, allowed, ep.final, ep.goal, left), 0
+                ep.plan, ep.cursor = safe_plan(E, allowed, ep.final, ep.goal, left, ep.plan_ms), 0
                 ep.replans += 1
         active = [i for i, ep in enumerate(episodes) if ep.next_step() is not None]
         if not active:

@@ -50,8 +50,11 @@ def cnmp(debug_cfg):
 
 
 def test_gammas_are_ordered_action_object_position():
+    from symjax.models.cnmp import P0_CENTRE, P0_SCALE
+
     g = gammas_from_symbols(np.ones((2, 3)), np.zeros((2, 5)), np.full((2, 3), 0.5))
-    np.testing.assert_array_equal(g[0], [0] * 5 + [1] * 3 + [0.5] * 3)
+    p0 = (0.5 - np.array(P0_CENTRE)) / P0_SCALE
+    np.testing.assert_allclose(g[0], [0] * 5 + [1] * 3 + list(p0), rtol=1e-6)
 
 
 def test_masked_padding_leaves_the_output_unchanged(cnmp, debug_cfg):
@@ -79,7 +82,7 @@ def test_gaussian_nll_matches_the_closed_form_and_masks():
 
 
 def test_sample_batch_shapes_and_masks(debug_cfg):
-    c, T = debug_cfg.cnmp, 20
+    c, T = dataclasses.replace(debug_cfg.cnmp, max_context=5), 20
     trajs = jnp.asarray(_sines(6, T))
     b = sample_batch(jax.random.key(0), trajs, jnp.asarray(_gammas(6, 0)), jnp.arange(4),
                      c.max_context, c.n_targets)
@@ -88,6 +91,7 @@ def test_sample_batch_shapes_and_masks(debug_cfg):
     n_obs = np.asarray(b["obs_mask"]).sum(1)
     assert np.all((1 <= n_obs) & (n_obs <= c.max_context))
     assert np.all(np.asarray(b["obs_mask"])[:, 0] == 1)  # the observed points come first
+    assert np.all(np.asarray(b["obs"])[:, 0, 0] == 0)  # and the first is the start, t = 0
     # the observed joint angles are the trajectory at the observed times
     k = np.rint(np.asarray(b["obs"][..., 0]) * (T - 1)).astype(int)
     np.testing.assert_allclose(b["obs"][..., 1:8], np.asarray(trajs)[np.arange(4)[:, None], k])
@@ -135,7 +139,10 @@ def test_generate_reproduces_each_family_from_gamma_alone(debug_cfg, tmp_path):
     err = trajectory_error_rad(ctl, actions, gammas)
     assert err < 0.2 * gap, (err, gap)
     # through the symbol interface: ints, one start pose, batched positions
-    traj = ctl.trajectory(5, np.array([0, 1]), gammas[[0, n], 8:], actions[0, 0])
+    from symjax.models.cnmp import P0_CENTRE, P0_SCALE
+
+    p0 = gammas[[0, n], 8:] * P0_SCALE + np.asarray(P0_CENTRE)  # gamma holds p0 scaled
+    traj = ctl.trajectory(5, np.array([0, 1]), p0, actions[0, 0])
     assert traj.shape == (2, T, 7)
     for fam, want in ((0, up.mean(0)), (1, down.mean(0))):
         assert np.mean(np.abs(traj[fam] - want)[..., :6]) < 0.3 * gap

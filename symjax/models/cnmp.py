@@ -18,10 +18,17 @@ def _linears(sizes: tuple[int, ...], rngs: nnx.Rngs) -> nnx.List:
     )
 
 
+# p_0 enters gamma centred on the exploration area and in decimetres, so that its few-cm
+# variations weigh as much as a symbol bit (in metres the network all but ignored them).
+P0_CENTRE = (0.65, 0.0, 0.0)
+P0_SCALE = 0.1
+
+
 def gammas_from_symbols(z_o_bits, z_a_bits, p0) -> jax.Array:
     """Task parameters gamma [N, s_a + s_o + 3] = [z_a, z_o, p_0] from z_o_bits [N, s_o],
-    z_a_bits [N, s_a] in {0, 1} and initial object positions p0 [N, 3] (m)."""
-    parts = [jnp.asarray(x, jnp.float32) for x in (z_a_bits, z_o_bits, p0)]
+    z_a_bits [N, s_a] in {0, 1} and initial object positions p0 [N, 3] (m, scaled as P0_*)."""
+    p0 = (jnp.asarray(p0, jnp.float32) - jnp.asarray(P0_CENTRE)) / P0_SCALE
+    parts = [jnp.asarray(x, jnp.float32) for x in (z_a_bits, z_o_bits)] + [p0]
     return jnp.concatenate(parts, axis=-1)
 
 
@@ -91,14 +98,16 @@ def gaussian_nll(mean: jax.Array, std: jax.Array, target: jax.Array,
 def sample_batch(key: jax.Array, trajs: jax.Array, gammas: jax.Array, idx: jax.Array,
                  max_context: int, n_targets: int) -> dict[str, jax.Array]:
     """Observations and targets for demonstrations idx [B] of trajs [N, T, 7] (standardised) with
-    task parameters gammas [N, G]. Per sample: n_obs ~ U{1..max_context} observations (padded to
-    max_context, the rest masked) and n_targets targets, both at control points drawn uniformly
+    task parameters gammas [N, G]. Per sample: n_obs ~ U{1..max_context} observations, the first at
+    t = 0 (padded to max_context, the rest masked) and n_targets targets, both at control points drawn uniformly
     (with replacement) over the T points. -> obs [B, max_context, 1 + 7 + G],
     obs_mask [B, max_context], t_target [B, n_targets, 1], target [B, n_targets, 7]."""
     B, T = idx.shape[0], trajs.shape[1]
     k_n, k_obs, k_tgt = jax.random.split(key, 3)
     n_obs = jax.random.randint(k_n, (B, 1), 1, max_context + 1)
-    k_o = jax.random.randint(k_obs, (B, max_context), 0, T)
+    # the first observation is always t = 0: at inference it is the only one (the start pose,
+    # which every demonstration shares), so the decoder must learn to read gamma, not later theta
+    k_o = jax.random.randint(k_obs, (B, max_context), 0, T).at[:, 0].set(0)
     k_t = jax.random.randint(k_tgt, (B, n_targets), 0, T)
     rows = idx[:, None]
     gamma = jnp.broadcast_to(gammas[idx][:, None, :], (B, max_context, gammas.shape[-1]))

@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 from symjax.config import Config
 from symjax.models.bottleneck import int_to_bits
 from symjax.models.cnmp import (
+    gammas_from_symbols,
     CNMP,
     N_JOINTS,
     generate,
@@ -104,7 +105,8 @@ class Controller:
         zo, za = _bits(z_o, self.s_o, "z_o"), _bits(z_a, self.s_a, "z_a")
         p0, theta0 = np.asarray(p0, np.float32), np.asarray(theta0_raw, np.float32)
         batch = np.broadcast_shapes(zo.shape[:-1], za.shape[:-1], p0.shape[:-1], theta0.shape[:-1])
-        gamma = np.concatenate([np.broadcast_to(x, batch + x.shape[-1:]) for x in (za, zo, p0)], -1)
+        gamma = np.asarray(gammas_from_symbols(*(np.broadcast_to(x, batch + x.shape[-1:])
+                                                 for x in (zo, za, p0))))
         return self.generate(gamma, np.broadcast_to(theta0, batch + theta0.shape[-1:]))[0]
 
 

@@ -1,0 +1,86 @@
+"""CNMP controller quality: held-out joint-trajectory error (rad), and what executing the generated
+trajectories does physically compared with the recorded interactions (object position error, cm).
+
+Run: python -m experiments.cnmp_eval --preset quick --data data/quick --out runs/quick/plan
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from symjax.config import Config
+from symjax.data.dataset import load_dataset
+
+
+def physical_effect_error_cm(cfg: Config, ds, agent, rows: np.ndarray, backend: str) -> float:
+    """Run CNMP trajectories for the symbols and start positions of `rows`, on the same initial
+    states as the recorded interactions; mean over rows and time of the L1 xyz position gap (cm)."""
+    from symjax.execute import HOME_CTRL
+    from symjax.sim.backends import make_engine
+    from symjax.sim.recorder import readings
+    from symjax.sim.scene import build_scene
+    from symjax.train.evaluate import symbols
+
+    zo, za = symbols(agent.trained, ds, rows, agent.seed_index)
+    errs = []
+    for j, name in enumerate(ds.objects):
+        sel = rows[ds.arrays["object"][rows] == j]
+        if not len(sel):
+            continue
+        m = ds.arrays["object"][rows] == j
+        scene = build_scene(name)
+        traj = agent.controller.trajectory(int(np.bincount(zo[m]).argmax()), za[m],
+                                           ds.arrays["init_pos"][sel], HOME_CTRL)
+        engine = make_engine(scene, cfg.sim.n_sub, backend)
+        try:
+            qpos = np.stack([scene.home_qpos(p) for p in ds.arrays["init_pos"][sel]])
+            rec = readings(scene, engine.run(qpos, np.asarray(traj, np.float32)).sensordata,
+                           cfg.sim.contact_threshold)
+        finally:
+            engine.close()
+        gap = np.abs(rec["positions"] - ds.arrays["positions"][sel]).sum(-1)
+        errs.append(gap.reshape(-1))
+    return float(100 * np.concatenate(errs).mean())
+
+
+def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto",
+         progress: bool = True, n_rows: int = 100) -> dict:
+    from symjax.agent import build_agent
+    from symjax.models.bottleneck import int_to_bits
+    from symjax.models.cnmp import gammas_from_symbols
+    from symjax.train.cnmp_loop import trajectory_error_rad
+    from symjax.train.evaluate import symbols
+    from symjax.train.loop import train_variant
+
+    out = Path(out)
+    ds = load_dataset(data)
+    trained = train_variant(cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1],
+                            progress=progress)
+    agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
+    test = trained.splits.test[:n_rows]
+    zo, za = symbols(trained, ds, test)
+    gam = gammas_from_symbols(np.asarray(int_to_bits(zo, cfg.model.s_o)),
+                              np.asarray(int_to_bits(za, cfg.model.s_a)), ds.arrays["init_pos"][test])
+    res = {"trajectory_error_rad": trajectory_error_rad(agent.controller, ds.arrays["actions"][test],
+                                                        np.asarray(gam)),
+           "physical_effect_error_cm": physical_effect_error_cm(cfg, ds, agent, test, backend),
+           "rows": int(len(test)), "preset": cfg.preset}
+    (out / "cnmp_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    return res
+
+
+if __name__ == "__main__":
+    import argparse
+
+    from symjax.config import get_config
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--backend", default="auto")
+    a = ap.parse_args()
+    print(json.dumps(main(get_config(a.preset), a.data, a.out, a.backend), indent=1))

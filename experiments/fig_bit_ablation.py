@@ -1,0 +1,87 @@
+"""The action-bit ablation: s_a in {4, 5, 6}, Task 1 error per object and planning time (figure).
+
+Run: python -m experiments.fig_bit_ablation --preset quick --data data/quick --out runs/quick/ablation
+Each s_a trains its own `ours` network (first seed), library and CNMP, then runs Task 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from symjax.config import Config
+from symjax.data.dataset import load_dataset
+
+BITS = (4, 5, 6)
+
+
+def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto", bits=BITS,
+         progress: bool = True) -> dict:
+    from symjax.agent import build_agent
+    from symjax.run_tasks import object_symbol, run_task
+    from symjax.train.loop import train_variant
+
+    out = Path(out)
+    ds = load_dataset(data)
+    res: dict = {}
+    for s_a in bits:
+        c = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, s_a=s_a))
+        c = dataclasses.replace(c, train=dataclasses.replace(
+            c.train, stage1_action_bits=min(c.train.stage1_action_bits, s_a)))
+        trained = train_variant(c, ds, "ours", out / f"s_a{s_a}" / "ours", seeds=c.train.seeds[:1],
+                                progress=progress)
+        agent = build_agent(c, ds, trained, out / f"s_a{s_a}" / "agent", progress=progress)
+        errors, times = {}, []
+        for obj in c.plan.task_objects:
+            r = run_task(c, 1, obj, object_symbol(trained, obj, c), agent.library, agent.controller,
+                         c.plan.tests_per_object, seed=0, backend=backend)
+            errors[obj] = float(r["errors_cm"].mean())
+            times += [t for ep in r["episodes"] for t in ep.plan_ms]
+        res[str(s_a)] = {"task1_error_cm": errors, "plan_time_ms": float(np.median(times))}
+    figure = _figure(res, out)
+    summary = {"bit_ablation": res, "figures": [figure] if figure else []}
+    (out / "results.json").write_text(json.dumps(summary, indent=1, sort_keys=True))
+    return summary
+
+
+def _figure(res: dict, out: Path) -> str | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    bits = sorted(res, key=int)
+    objects = list(res[bits[0]]["task1_error_cm"])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
+    w = 0.8 / len(bits)
+    for i, s in enumerate(bits):
+        a.bar(np.arange(len(objects)) + i * w, [res[s]["task1_error_cm"][o] for o in objects], w,
+              label=f"s_a={s}")
+    a.set_xticks(np.arange(len(objects)) + w * (len(bits) - 1) / 2, objects)
+    a.set_ylabel("Task 1 error (cm)"), a.legend()
+    b.plot([int(s) for s in bits], [res[s]["plan_time_ms"] for s in bits], "o-")
+    b.set_xlabel("action bits s_a"), b.set_ylabel("median planning time (ms)")
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "bit_ablation.png", dpi=110)
+    plt.close(fig)
+    return "bit_ablation.png"
+
+
+if __name__ == "__main__":
+    import argparse
+
+    from symjax.config import get_config
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--backend", default="auto")
+    a = ap.parse_args()
+    print(json.dumps(main(get_config(a.preset), a.data, a.out, a.backend)["bit_ablation"], indent=1))
