@@ -1,6 +1,7 @@
 """The action-bit ablation: s_a in {4, 5, 6}, Task 1 error per object and planning time (figure).
 
-Run: python -m experiments.fig_bit_ablation --preset quick --data data/quick --out runs/quick/ablation
+Run: python -m experiments.fig_bit_ablation --preset quick --data data/quick
+         --out runs/quick/ablation
 Each s_a trains its own `ours` network (first seed), library and CNMP, then runs Task 1.
 """
 
@@ -18,8 +19,14 @@ from symjax.data.dataset import load_dataset
 BITS = (4, 5, 6)
 
 
-def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto", bits=BITS,
-         progress: bool = True) -> dict:
+def main(
+    cfg: Config,
+    data: str | Path,
+    out: str | Path,
+    backend: str = "auto",
+    bits=BITS,
+    progress: bool = True,
+) -> dict:
     from symjax.agent import build_agent
     from symjax.run_tasks import object_symbol, run_task
     from symjax.train.loop import train_variant
@@ -29,15 +36,29 @@ def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto", 
     res: dict = {}
     for s_a in bits:
         c = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, s_a=s_a))
-        c = dataclasses.replace(c, train=dataclasses.replace(
-            c.train, stage1_action_bits=min(c.train.stage1_action_bits, s_a)))
-        trained = train_variant(c, ds, "ours", out / f"s_a{s_a}" / "ours", seeds=c.train.seeds[:1],
-                                progress=progress)
+        c = dataclasses.replace(
+            c,
+            train=dataclasses.replace(
+                c.train, stage1_action_bits=min(c.train.stage1_action_bits, s_a)
+            ),
+        )
+        trained = train_variant(
+            c, ds, "ours", out / f"s_a{s_a}" / "ours", seeds=c.train.seeds[:1], progress=progress
+        )
         agent = build_agent(c, ds, trained, out / f"s_a{s_a}" / "agent", progress=progress)
         errors, times = {}, []
         for obj in c.plan.task_objects:
-            r = run_task(c, 1, obj, object_symbol(trained, obj, c), agent.library, agent.controller,
-                         c.plan.tests_per_object, seed=0, backend=backend)
+            r = run_task(
+                c,
+                1,
+                obj,
+                object_symbol(trained, obj, c),
+                agent.library,
+                agent.controller,
+                c.plan.tests_per_object,
+                seed=0,
+                backend=backend,
+            )
             errors[obj] = float(r["errors_cm"].mean())
             times += [t for ep in r["episodes"] for t in ep.plan_ms]
         res[str(s_a)] = {"task1_error_cm": errors, "plan_time_ms": float(np.median(times))}
@@ -60,8 +81,12 @@ def _figure(res: dict, out: Path) -> str | None:
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
     w = 0.8 / len(bits)
     for i, s in enumerate(bits):
-        a.bar(np.arange(len(objects)) + i * w, [res[s]["task1_error_cm"][o] for o in objects], w,
-              label=f"s_a={s}")
+        a.bar(
+            np.arange(len(objects)) + i * w,
+            [res[s]["task1_error_cm"][o] for o in objects],
+            w,
+            label=f"s_a={s}",
+        )
     a.set_xticks(np.arange(len(objects)) + w * (len(bits) - 1) / 2, objects)
     a.set_ylabel("Task 1 error (cm)"), a.legend()
     b.plot([int(s) for s in bits], [res[s]["plan_time_ms"] for s in bits], "o-")
@@ -84,4 +109,6 @@ if __name__ == "__main__":
     ap.add_argument("--out", required=True)
     ap.add_argument("--backend", default="auto")
     a = ap.parse_args()
-    print(json.dumps(main(get_config(a.preset), a.data, a.out, a.backend)["bit_ablation"], indent=1))
+    print(
+        json.dumps(main(get_config(a.preset), a.data, a.out, a.backend)["bit_ablation"], indent=1)
+    )

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-
-import numpy as np
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from symjax.config import Config, get_config
 
@@ -56,13 +56,19 @@ def cmd_collect(args, cfg: Config) -> None:
 def cmd_train(args, cfg: Config) -> None:
     from experiments.table1_effect_error import PAPER_CM, main
 
-    res = main(cfg, args.data, args.out, variants=args.variant, seeds=args.seeds,
-               progress=not args.quiet)
-    print(f"position-effect error on {res['test_rows']} held-out interactions (cm), "
-          f"seeds {res['seeds']}:")
+    res = main(
+        cfg, args.data, args.out, variants=args.variant, seeds=args.seeds, progress=not args.quiet
+    )
+    print(
+        f"position-effect error on {res['test_rows']} held-out interactions (cm), "
+        f"seeds {res['seeds']}:"
+    )
     for v, r in res["effect_error_cm"].items():
         paper = PAPER_CM[v]
-        print(f"  {v:<16} {r['mean']:.3f} +- {r['std']:.3f}   (paper {paper[0]:.2f} +- {paper[1]:.3f})")
+        print(
+            f"  {v:<16} {r['mean']:.3f} +- {r['std']:.3f}   "
+            f"(paper {paper[0]:.2f} +- {paper[1]:.3f})"
+        )
     for v, p in res["effect_error_pvalues"].items():
         print(f"  paired t-test ours vs {v}: p = {p:.3g}")
 
@@ -71,9 +77,12 @@ def cmd_cnmp(args, cfg: Config) -> None:
     from experiments.cnmp_eval import main
 
     res = main(cfg, args.data, args.out, backend=cfg.collect.backend, progress=not args.quiet)
-    print(f"CNMP on {res['rows']} held-out interactions: joint error {res['trajectory_error_rad']:.4f} "
-          f"rad; executed, the object ends {res['physical_effect_error_cm']:.2f} cm (L1, mean over "
-          "time) from the recorded effect")
+    print(
+        f"CNMP on {res['rows']} held-out interactions: "
+        f"joint error {res['trajectory_error_rad']:.4f} "
+        f"rad; executed, the object ends {res['physical_effect_error_cm']:.2f} cm (L1, mean over "
+        "time) from the recorded effect"
+    )
 
 
 def cmd_plan(args, cfg: Config) -> None:
@@ -86,12 +95,22 @@ def cmd_plan(args, cfg: Config) -> None:
     obj = resolve_object(args.object)  # unknown names fail before any training
     ds = load_dataset(args.data)
     out = Path(args.out)
-    trained = train_variant(cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1],
-                            progress=not args.quiet)
+    trained = train_variant(
+        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=not args.quiet
+    )
     agent = build_agent(cfg, ds, trained, out / "agent", progress=not args.quiet)
     z_o = object_symbol(trained, args.object, cfg)
-    res = run_task(cfg, args.task, args.object, z_o, agent.library, agent.controller, 1,
-                   seed=args.seed, backend=cfg.collect.backend)
+    res = run_task(
+        cfg,
+        args.task,
+        args.object,
+        z_o,
+        agent.library,
+        agent.controller,
+        1,
+        seed=args.seed,
+        backend=cfg.collect.backend,
+    )
     ep = res["episodes"][0]
     print(f"{obj.name}: object symbol z_o={z_o}; task {args.task}; goal {np.round(ep.goal, 3)}")
     print(f"plan: {ep.plan.message}; executed {ep.executed}, {ep.replans} replans")
@@ -143,8 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="effect network: variants x seeds, Table I (resumable)")
     common(t, "runs/quick/train")
     t.add_argument("--data", required=True, help="dataset directory from `symjax collect`")
-    t.add_argument("--variant", nargs="+", choices=["ours", "single_stage", "fully_connected"],
-                   default=None, help="default: all three")
+    t.add_argument(
+        "--variant",
+        nargs="+",
+        choices=["ours", "single_stage", "fully_connected"],
+        default=None,
+        help="default: all three",
+    )
     t.add_argument("--seeds", type=int, nargs="+", default=None)
     t.set_defaults(func=cmd_train)
 

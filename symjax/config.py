@@ -35,7 +35,8 @@ class SimConfig:
 
 @dataclasses.dataclass(frozen=True)
 class CollectConfig:
-    """Random exploration: which objects, how many interactions, how they are batched and sharded."""
+    """Random exploration: which objects, how many interactions, how they are batched and
+    sharded."""
 
     objects: tuple[str, ...] = SEEN_OBJECTS
     per_object: int = 200
@@ -132,12 +133,20 @@ def _debug() -> Config:
     return Config(
         preset="debug",
         collect=CollectConfig(objects=("cube", "block_x"), per_object=8, batch=8, shard_size=4),
-        model=ModelConfig(cnn_channels=(4, 8), d_model=16, n_heads=2, n_layers=1, fc_hidden=(32,),
-                          decoder_hidden=(32,)),
-        train=TrainConfig(epochs=2, stage1_epochs=1, batch_size=4, test_size=4, seeds=(0, 1),
-                          checkpoint_every=1),
-        cnmp=CnmpConfig(encoder_hidden=(16,), decoder_hidden=(16,), epochs=2, batch_size=4,
-                        checkpoint_every=1),
+        model=ModelConfig(
+            cnn_channels=(4, 8),
+            d_model=16,
+            n_heads=2,
+            n_layers=1,
+            fc_hidden=(32,),
+            decoder_hidden=(32,),
+        ),
+        train=TrainConfig(
+            epochs=2, stage1_epochs=1, batch_size=4, test_size=4, seeds=(0, 1), checkpoint_every=1
+        ),
+        cnmp=CnmpConfig(
+            encoder_hidden=(16,), decoder_hidden=(16,), epochs=2, batch_size=4, checkpoint_every=1
+        ),
         plan=PlanConfig(max_expansions=500, tests_per_object=2, runs=1, task_objects=("cube",)),
     )
 
@@ -145,8 +154,9 @@ def _debug() -> Config:
 def _quick() -> Config:
     return Config(
         preset="quick",
-        train=TrainConfig(epochs=60, stage1_epochs=20, lr=1e-3, test_size=200, seeds=(0,),
-                          checkpoint_every=10),
+        train=TrainConfig(
+            epochs=60, stage1_epochs=20, lr=1e-3, test_size=200, seeds=(0,), checkpoint_every=10
+        ),
         cnmp=CnmpConfig(epochs=300, checkpoint_every=100),
         plan=PlanConfig(tests_per_object=20, runs=1, max_expansions=1000),
     )

@@ -1,4 +1,4 @@
-"""Plan execution: CNMP trajectories truncated at t plus the epilogue, batched physics, drift replans.
+"""Plan execution: CNMP trajectories cut at t plus the epilogue, batched physics, drift replans.
 
 Between two steps the arm is put back at its home pose with the object where the last step left it
 (the epilogue has already opened the gripper and lifted the tool clear), so every generated
@@ -60,20 +60,36 @@ def safe_plan(E, allowed, start, goal, params: PlanParams, times: list | None = 
         return plan(E, allowed, start, goal, params)
     except ValueError as exc:
         start = np.asarray(start, np.float64)
-        return PlanResult([], start[None], False, float(np.linalg.norm(start - goal)), 0.0, 0,
-                          f"not planned: {exc}")
+        return PlanResult(
+            [],
+            start[None],
+            False,
+            float(np.linalg.norm(start - goal)),
+            0.0,
+            0,
+            f"not planned: {exc}",
+        )
     finally:
         if times is not None:
             times.append(1000 * (time.perf_counter() - t0))
 
 
 def needs_replan(measured: np.ndarray, expected: np.ndarray, delta: float) -> bool:
-    """The drift test before a step: has the object left the library's prediction by more than delta?"""
+    """The drift test before a step: has the object left the library's prediction by more than
+    delta?"""
     return bool(np.linalg.norm(np.asarray(measured) - np.asarray(expected)) > delta)
 
 
-def execute(cfg: Config, scene: Scene, engine, controller, library: EffectLibrary, z_o: int,
-            start_qpos: np.ndarray, goals: np.ndarray) -> list[Episode]:
+def execute(
+    cfg: Config,
+    scene: Scene,
+    engine,
+    controller,
+    library: EffectLibrary,
+    z_o: int,
+    start_qpos: np.ndarray,
+    goals: np.ndarray,
+) -> list[Episode]:
     """Plan and execute one test per row of start_qpos [B, nq] / goals [B, 3], all episodes of the
     batch stepping together through the physics engine. Returns one Episode per test."""
     params = PlanParams.from_config(cfg.plan)
@@ -91,8 +107,10 @@ def execute(cfg: Config, scene: Scene, engine, controller, library: EffectLibrar
     partial = _partial_fn(cfg.sim.epilogue_points)
     for k in range(cfg.plan.d_max):
         for ep in episodes:  # drift check, then replan with the depth that is left
-            if k > 0 and ep.next_step() is not None and needs_replan(
-                ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta
+            if (
+                k > 0
+                and ep.next_step() is not None
+                and needs_replan(ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta)
             ):
                 left = dataclasses.replace(params, d_max=cfg.plan.d_max - k)
                 ep.plan, ep.cursor = safe_plan(E, allowed, ep.final, ep.goal, left, ep.plan_ms), 0

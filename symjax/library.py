@@ -1,4 +1,4 @@
-"""The effect library E[2^s_o, 2^s_a, T, 3]: one decoder call over every symbol pair, plus support."""
+"""The effect library E[2^s_o, 2^s_a, T, 3]: one decoder call over all symbol pairs + support."""
 
 from __future__ import annotations
 
@@ -46,9 +46,9 @@ class EffectLibrary:
     threshold: int
 
     def __post_init__(self):
-        O, A = self.support.shape
-        if self.E.ndim != 4 or self.E.shape[:2] != (O, A) or self.E.shape[3] != 3:
-            raise LibraryError(f"E must be [O={O}, A={A}, T, 3], got {list(self.E.shape)}")
+        n_o, n_a = self.support.shape
+        if self.E.ndim != 4 or self.E.shape[:2] != (n_o, n_a) or self.E.shape[3] != 3:
+            raise LibraryError(f"E must be [O={n_o}, A={n_a}, T, 3], got {list(self.E.shape)}")
         if not np.isfinite(self.E).all():
             raise LibraryError("the effect library holds NaN or inf")
 
@@ -70,8 +70,9 @@ class EffectLibrary:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.npz")
         meta = json.dumps({"format_version": FORMAT_VERSION, "threshold": self.threshold})
-        np.savez_compressed(tmp, E=self.E.astype(np.float32), support=self.support,
-                            meta=np.array(meta))
+        np.savez_compressed(
+            tmp, E=self.E.astype(np.float32), support=self.support, meta=np.array(meta)
+        )
         os.replace(tmp, path)
         return path
 
@@ -88,8 +89,9 @@ class EffectLibrary:
         except Exception as exc:  # zip/zlib/key errors of a damaged file
             raise LibraryError(f"{path}: corrupt or not an effect library ({exc})") from None
         if meta.get("format_version") != FORMAT_VERSION:
-            raise LibraryError(f"{path}: library format {meta.get('format_version')} is not "
-                               f"{FORMAT_VERSION}")
+            raise LibraryError(
+                f"{path}: library format {meta.get('format_version')} is not {FORMAT_VERSION}"
+            )
         return cls(E, support, int(meta["threshold"]))
 
 
@@ -104,4 +106,6 @@ def build_library(trained, ds, threshold: int, seed_index: int = 0) -> EffectLib
     eff = np.asarray(jax.device_get(decode_all(trained.model(seed_index), s_o, s_a)))
     eff = eff * trained.norm.effect_std + trained.norm.effect_mean
     zo, za = symbols(trained, ds, trained.splits.train, seed_index)
-    return EffectLibrary(eff[..., :3].astype(np.float32), support_counts(zo, za, s_o, s_a), threshold)
+    return EffectLibrary(
+        eff[..., :3].astype(np.float32), support_counts(zo, za, s_o, s_a), threshold
+    )

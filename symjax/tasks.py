@@ -1,4 +1,4 @@
-"""Seeded test generators for Task 1 (reposition beyond one primitive's reach) and Task 2 (stack)."""
+"""Seeded test generators: Task 1 (reposition beyond one primitive's reach) and Task 2 (stack)."""
 
 from __future__ import annotations
 
@@ -63,7 +63,8 @@ def task2_tests(cfg: Config, n: int, seed: int, rest_z: float) -> Tests:
 
 
 def stacked(final_pos: np.ndarray, tests: Tests, rest_z: float, tol: float = 0.015) -> np.ndarray:
-    """Task 2 success [B]: the object rests on top of the target (within its footprint, at its top)."""
+    """Task 2 success [B]: the object rests on top of the target (within its footprint, at its
+    top)."""
     on_xy = np.all(np.abs(final_pos[:, :2] - tests.target_xy) < TARGET_HALF, axis=1)
     on_z = np.abs(final_pos[:, 2] - (tests.target_height + rest_z)) < tol
     return on_xy & on_z

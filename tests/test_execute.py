@@ -1,4 +1,4 @@
-"""Execution: a debug-preset Task 1 episode end to end on the cpu backend; drift triggers replans."""
+"""Execution: a debug-preset Task 1 episode end to end on the cpu backend; drift forces replans."""
 
 import dataclasses
 
@@ -56,8 +56,10 @@ def test_task1_episode_end_to_end_cpu(debug_cfg, tmp_path):
     from symjax.train.loop import train_variant
 
     cfg = dataclasses.replace(
-        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu"),
-        plan=dataclasses.replace(debug_cfg.plan, support_threshold=1))
+        debug_cfg,
+        collect=dataclasses.replace(debug_cfg.collect, backend="cpu"),
+        plan=dataclasses.replace(debug_cfg.plan, support_threshold=1),
+    )
     collect(cfg, tmp_path / "ds", progress=False)
     ds = load_dataset(tmp_path / "ds")
     tr = train_variant(cfg, ds, "ours", tmp_path / "tr", seeds=(0,), progress=False)
@@ -68,5 +70,7 @@ def test_task1_episode_end_to_end_cpu(debug_cfg, tmp_path):
     for ep in res["episodes"]:
         assert len(ep.positions) == len(ep.executed) + 1 <= cfg.plan.d_max + 1
         assert np.isfinite(np.stack(ep.positions)).all()
-    res2 = run_task(cfg, 2, "cube", z_o, agent.library, agent.controller, n=2, seed=0, backend="cpu")
+    res2 = run_task(
+        cfg, 2, "cube", z_o, agent.library, agent.controller, n=2, seed=0, backend="cpu"
+    )
     assert res2["success"].dtype == bool and res2["success"].shape == (2,)

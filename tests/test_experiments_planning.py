@@ -1,4 +1,4 @@
-"""Table II and CNMP experiments, and `symjax plan`, end to end on the debug preset (cpu backend)."""
+"""Table II and CNMP experiments and `symjax plan`, end to end on the debug preset (cpu backend)."""
 
 import dataclasses
 
@@ -10,8 +10,10 @@ def setup(tmp_path_factory, debug_cfg):
     from symjax.data.collect import collect
 
     cfg = dataclasses.replace(
-        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu"),
-        plan=dataclasses.replace(debug_cfg.plan, support_threshold=1))
+        debug_cfg,
+        collect=dataclasses.replace(debug_cfg.collect, backend="cpu"),
+        plan=dataclasses.replace(debug_cfg.plan, support_threshold=1),
+    )
     root = tmp_path_factory.mktemp("plan")
     collect(cfg, root / "ds", progress=False)
     return cfg, root
@@ -43,8 +45,20 @@ def test_cli_plan(setup, capsys):
     from symjax.cli import main
 
     cfg, root = setup
-    args = ["plan", "--preset", "debug", "--backend", "cpu", "--quiet", "--data", str(root / "ds"),
-            "--out", str(root / "t2"), "--plan.support-threshold", "1"]
+    args = [
+        "plan",
+        "--preset",
+        "debug",
+        "--backend",
+        "cpu",
+        "--quiet",
+        "--data",
+        str(root / "ds"),
+        "--out",
+        str(root / "t2"),
+        "--plan.support-threshold",
+        "1",
+    ]
     assert main(args + ["--task", "1", "--object", "cube"]) == 0
     out = capsys.readouterr().out
     assert "predicted" in out and "error" in out and "z_o=" in out

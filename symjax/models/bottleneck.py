@@ -27,7 +27,9 @@ def gumbel_sigmoid(
 
 
 def binarize(logits: jax.Array) -> jax.Array:
-    """Deterministic symbols at evaluation: bit = 1 where sigmoid(logit) > 0.5. [..., K] in {0, 1}."""
+    """Deterministic symbols at evaluation: bit = 1 where sigmoid(logit) > 0.5.
+
+    [..., K] in {0, 1}."""
     return (logits > 0).astype(logits.dtype)
 
 

@@ -69,10 +69,13 @@ class CNMP(nnx.Module):
         """latent [..., H], t_target [..., n_tgt, 1] (batch axes broadcast) -> (mean, std)."""
         batch = jnp.broadcast_shapes(latent.shape[:-1], t_target.shape[:-2])
         n = t_target.shape[-2]
-        x = jnp.concatenate([
-            jnp.broadcast_to(latent[..., None, :], batch + (n, latent.shape[-1])),
-            jnp.broadcast_to(t_target, batch + (n, 1)).astype(latent.dtype),
-        ], axis=-1)
+        x = jnp.concatenate(
+            [
+                jnp.broadcast_to(latent[..., None, :], batch + (n, latent.shape[-1])),
+                jnp.broadcast_to(t_target, batch + (n, 1)).astype(latent.dtype),
+            ],
+            axis=-1,
+        )
         for layer in self.decoder:
             x = jax.nn.relu(layer(x))
         mean, raw = jnp.split(self.head(x), 2, axis=-1)
@@ -82,8 +85,9 @@ class CNMP(nnx.Module):
         return self.decode(self.encode(obs, obs_mask), t_target)
 
 
-def gaussian_nll(mean: jax.Array, std: jax.Array, target: jax.Array,
-                 target_mask: jax.Array | None = None) -> jax.Array:
+def gaussian_nll(
+    mean: jax.Array, std: jax.Array, target: jax.Array, target_mask: jax.Array | None = None
+) -> jax.Array:
     """Mean negative log-likelihood of target under N(mean, diag std^2): summed over the joint axis
     (one diagonal Gaussian per point, as in CNMP), averaged over the (unmasked) target points.
     mean, std, target [..., n_tgt, 7]; target_mask [..., n_tgt] (1 = counted) -> []."""
@@ -95,12 +99,18 @@ def gaussian_nll(mean: jax.Array, std: jax.Array, target: jax.Array,
     return jnp.sum(jnp.where(keep, nll, 0.0)) / jnp.maximum(keep.sum(), 1)
 
 
-def sample_batch(key: jax.Array, trajs: jax.Array, gammas: jax.Array, idx: jax.Array,
-                 max_context: int, n_targets: int) -> dict[str, jax.Array]:
+def sample_batch(
+    key: jax.Array,
+    trajs: jax.Array,
+    gammas: jax.Array,
+    idx: jax.Array,
+    max_context: int,
+    n_targets: int,
+) -> dict[str, jax.Array]:
     """Observations and targets for demonstrations idx [B] of trajs [N, T, 7] (standardised) with
     task parameters gammas [N, G]. Per sample: n_obs ~ U{1..max_context} observations, the first at
-    t = 0 (padded to max_context, the rest masked) and n_targets targets, both at control points drawn uniformly
-    (with replacement) over the T points. -> obs [B, max_context, 1 + 7 + G],
+    t = 0 (padded to max_context, the rest masked) and n_targets targets, both at control points
+    drawn uniformly (with replacement) over the T points. -> obs [B, max_context, 1 + 7 + G],
     obs_mask [B, max_context], t_target [B, n_targets, 1], target [B, n_targets, 7]."""
     B, T = idx.shape[0], trajs.shape[1]
     k_n, k_obs, k_tgt = jax.random.split(key, 3)
@@ -126,11 +136,14 @@ def generate(model: CNMP, gamma: jax.Array, theta0: jax.Array, T: int):
     axes broadcast) -> (mean [..., T, 7], std [..., T, 7]) standardised."""
     gamma, theta0 = jnp.asarray(gamma, jnp.float32), jnp.asarray(theta0, jnp.float32)
     batch = jnp.broadcast_shapes(gamma.shape[:-1], theta0.shape[:-1])
-    obs = jnp.concatenate([
-        jnp.zeros(batch + (1,)),
-        jnp.broadcast_to(theta0, batch + theta0.shape[-1:]),
-        jnp.broadcast_to(gamma, batch + gamma.shape[-1:]),
-    ], axis=-1)[..., None, :]
+    obs = jnp.concatenate(
+        [
+            jnp.zeros(batch + (1,)),
+            jnp.broadcast_to(theta0, batch + theta0.shape[-1:]),
+            jnp.broadcast_to(gamma, batch + gamma.shape[-1:]),
+        ],
+        axis=-1,
+    )[..., None, :]
     return model(obs, jnp.ones(batch + (1,)), time_of(jnp.arange(T), T)[:, None])
 
 
@@ -143,8 +156,9 @@ def random_batches(key: jax.Array, n: int, batch_size: int) -> tuple[jax.Array, 
     return idx, jax.random.split(k_steps, n_steps)
 
 
-def make_step_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation, max_context: int,
-                 n_targets: int):
+def make_step_fn(
+    graphdef: nnx.GraphDef, tx: optax.GradientTransformation, max_context: int, n_targets: int
+):
     """-> step(params, opt_state, rest, data, idx [B], key) -> (params, opt_state, loss): one
     optimiser step on demonstrations idx of data = {trajs [N, T, 7] standardised, gammas [N, G]},
     with the step's own context and targets drawn from `key`."""
@@ -165,8 +179,13 @@ def make_step_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation, max_c
     return step
 
 
-def make_epoch_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation, batch_size: int,
-                  max_context: int, n_targets: int):
+def make_epoch_fn(
+    graphdef: nnx.GraphDef,
+    tx: optax.GradientTransformation,
+    batch_size: int,
+    max_context: int,
+    n_targets: int,
+):
     """-> epoch(params, opt_state, rest, data, key) -> (params, opt_state, losses [n_steps]): the
     epoch of `random_batches` as one lax.scan over `step`. The caller jits (donating the state)."""
     step = make_step_fn(graphdef, tx, max_context, n_targets)

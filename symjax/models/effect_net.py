@@ -13,25 +13,29 @@ from symjax.models.encoders import ActionEncoder, FcActionEncoder, ObjectEncoder
 
 
 class EffectNet(nnx.Module):
-    """(depth [..., 64, 64], actions [..., T, 7]) -> (effects [..., T, 7], z_o [..., s_o], z_a [..., s_a]).
+    """(depth [..., 64, 64], actions [..., T, 7])
+    -> (effects [..., T, 7], z_o [..., s_o], z_a [..., s_a]).
 
     `action_mask` [s_a] (1 = bit used) zeroes masked action bits before the decoder: in stage 1 the
     decoder cannot see them, so they carry no gradient from the effect loss.
     """
 
-    def __init__(self, cfg: ModelConfig, T: int, fully_connected: bool, rngs: nnx.Rngs,
-                 depth_size: int = 64):
+    def __init__(
+        self, cfg: ModelConfig, T: int, fully_connected: bool, rngs: nnx.Rngs, depth_size: int = 64
+    ):
         self.object_encoder = ObjectEncoder(cfg.s_o, cfg.cnn_channels, depth_size, rngs)
         if fully_connected:
             self.action_encoder = FcActionEncoder(cfg.s_a, T, cfg.fc_hidden, rngs)
         else:
-            self.action_encoder = ActionEncoder(cfg.s_a, T, cfg.d_model, cfg.n_heads, cfg.n_layers,
-                                                rngs)
+            self.action_encoder = ActionEncoder(
+                cfg.s_a, T, cfg.d_model, cfg.n_heads, cfg.n_layers, rngs
+            )
         self.decoder = Decoder(cfg.s_o + cfg.s_a, T, cfg.decoder_hidden, rngs)
         self.tau = cfg.tau
 
     def symbols(self, depth, actions, key=None):
-        """Hard symbols: Gumbel-sigmoid samples when `key` is given (training), else rounded logits."""
+        """Hard symbols: Gumbel-sigmoid samples when `key` is given (training), else rounded
+        logits."""
         lo, la = self.object_encoder(depth), self.action_encoder(actions)
         if key is None:
             return binarize(lo), binarize(la)

@@ -1,4 +1,4 @@
-"""Object encoder (CNN on depth) and action encoders (Transformer; fully connected) -> symbol logits."""
+"""Object encoder (CNN on depth), action encoders (Transformer; MLP) -> symbol logits."""
 
 from __future__ import annotations
 
@@ -8,12 +8,16 @@ from flax import nnx
 
 
 class ObjectEncoder(nnx.Module):
-    """Depth image [..., 64, 64] (m) -> s_o logits. Stride-2 3x3 convolutions, ReLU, then a linear."""
+    """Depth image [..., 64, 64] (m) -> s_o logits. Stride-2 3x3 convolutions, ReLU, then a
+    linear."""
 
     def __init__(self, s_o: int, channels: tuple[int, ...], size: int, rngs: nnx.Rngs):
         chans = (1,) + tuple(channels)
         self.convs = nnx.List(
-            [nnx.Conv(a, b, (3, 3), strides=2, rngs=rngs) for a, b in zip(chans[:-1], chans[1:], strict=True)]
+            [
+                nnx.Conv(a, b, (3, 3), strides=2, rngs=rngs)
+                for a, b in zip(chans[:-1], chans[1:], strict=True)
+            ]
         )
         side = size
         for _ in channels:

@@ -1,4 +1,4 @@
-"""Host training loop: seeds side by side under vmap, two stages, orbax checkpoints, JSONL metrics."""
+"""Host training loop: seeds side by side under vmap, two stages, orbax checkpoints, JSONL logs."""
 
 from __future__ import annotations
 
@@ -32,8 +32,9 @@ class TrainingError(RuntimeError):
 def build_model(cfg: Config, variant: str, seed: int) -> EffectNet:
     if variant not in VARIANTS:
         raise TrainingError(f"unknown variant {variant!r}: choose one of {', '.join(VARIANTS)}")
-    return EffectNet(cfg.model, cfg.sim.T, variant == "fully_connected", nnx.Rngs(seed),
-                     cfg.sim.depth_size)
+    return EffectNet(
+        cfg.model, cfg.sim.T, variant == "fully_connected", nnx.Rngs(seed), cfg.sim.depth_size
+    )
 
 
 def stage_of(cfg: Config, variant: str, epoch: int) -> int:
@@ -60,21 +61,29 @@ def resolve_epoch_mode(mode: str) -> str:
 
 
 def make_epoch_runner(graphdef, tx, batch_size: int, n: int, mode: str):
-    """epoch(params, opt_state, rest, data, keys [S], action_mask, channel_mask) over S seeds at once;
-    "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python. Same numbers."""
+    """epoch(params, opt_state, rest, data, keys [S], action_mask, channel_mask) over S seeds at
+    once; "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python. Same
+    numbers."""
     if mode == "scan":
-        return jax.jit(jax.vmap(make_epoch_fn(graphdef, tx, batch_size),
-                                in_axes=(0, 0, None, None, 0, None, None)), donate_argnums=(0, 1))
+        return jax.jit(
+            jax.vmap(
+                make_epoch_fn(graphdef, tx, batch_size), in_axes=(0, 0, None, None, 0, None, None)
+            ),
+            donate_argnums=(0, 1),
+        )
     plan = jax.jit(jax.vmap(lambda k: epoch_plan(k, n, batch_size)))
-    step = jax.jit(jax.vmap(make_step_fn(graphdef, tx), in_axes=(0, 0, None, None, 0, 0, None, None)),
-                   donate_argnums=(0, 1))
+    step = jax.jit(
+        jax.vmap(make_step_fn(graphdef, tx), in_axes=(0, 0, None, None, 0, 0, None, None)),
+        donate_argnums=(0, 1),
+    )
 
     def epoch(params, opt_state, rest, data, keys, action_mask, channel_mask):
         idx, step_keys = plan(keys)
         losses = []
         for b in range(idx.shape[1]):
-            params, opt_state, loss = step(params, opt_state, rest, data, idx[:, b], step_keys[:, b],
-                                           action_mask, channel_mask)
+            params, opt_state, loss = step(
+                params, opt_state, rest, data, idx[:, b], step_keys[:, b], action_mask, channel_mask
+            )
             losses.append(loss)
         return params, opt_state, jnp.stack(losses, axis=1)
 
@@ -110,8 +119,15 @@ class Trained:
         return e, np.asarray(zo), np.asarray(za)
 
 
-def train_variant(cfg: Config, ds: Dataset, variant: str, out: Path, seeds=None,
-                  progress: bool = True, stop_after: int | None = None) -> Trained:
+def train_variant(
+    cfg: Config,
+    ds: Dataset,
+    variant: str,
+    out: Path,
+    seeds=None,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> Trained:
     """Train `variant` for every seed side by side (vmap), resuming from out/ckpt/last if present.
 
     Writes out/metrics.jsonl (one line per epoch), out/norm.json, out/ckpt/{last,best}.
@@ -123,8 +139,9 @@ def train_variant(cfg: Config, ds: Dataset, variant: str, out: Path, seeds=None,
     splits = make_splits(ds, cfg.train.test_size, cfg.train.val_fraction, cfg.train.split_seed)
     norm = Norm.fit(ds.arrays["effects"][splits.train], ds.arrays["actions"][splits.train])
     (out / "norm.json").write_text(json.dumps(norm.to_dict()))
-    (out / "splits.json").write_text(json.dumps({k: v.tolist() for k, v in
-                                                 dataclasses.asdict(splits).items()}))
+    (out / "splits.json").write_text(
+        json.dumps({k: v.tolist() for k, v in dataclasses.asdict(splits).items()})
+    )
     train = jax.device_put(model_inputs(ds, splits.train, norm))
     val = jax.device_put(model_inputs(ds, splits.val, norm))
 
@@ -137,20 +154,32 @@ def train_variant(cfg: Config, ds: Dataset, variant: str, out: Path, seeds=None,
     best_params = jax.tree.map(jnp.copy, params)  # params are donated each epoch
     start = 0
 
-    last_mgr = ocp.CheckpointManager((out / "ckpt" / "last").resolve(),
-                                     options=ocp.CheckpointManagerOptions(max_to_keep=1))
-    best_mgr = ocp.CheckpointManager((out / "ckpt" / "best").resolve(),
-                                     options=ocp.CheckpointManagerOptions(max_to_keep=1))
-    template = {"params": params, "opt_state": opt_state, "best_params": best_params,
-                "best_val": best_val, "epoch": 0}
+    last_mgr = ocp.CheckpointManager(
+        (out / "ckpt" / "last").resolve(), options=ocp.CheckpointManagerOptions(max_to_keep=1)
+    )
+    best_mgr = ocp.CheckpointManager(
+        (out / "ckpt" / "best").resolve(), options=ocp.CheckpointManagerOptions(max_to_keep=1)
+    )
+    template = {
+        "params": params,
+        "opt_state": opt_state,
+        "best_params": best_params,
+        "best_val": best_val,
+        "epoch": 0,
+    }
     if last_mgr.latest_step() is not None:
         state = last_mgr.restore(last_mgr.latest_step(), args=ocp.args.StandardRestore(template))
         params, opt_state = state["params"], state["opt_state"]
         best_params, best_val = state["best_params"], np.asarray(state["best_val"])
         start = int(state["epoch"])
 
-    epoch_fn = make_epoch_runner(graphdef, tx, cfg.train.batch_size, len(splits.train),
-                                 resolve_epoch_mode(cfg.train.epoch_mode))
+    epoch_fn = make_epoch_runner(
+        graphdef,
+        tx,
+        cfg.train.batch_size,
+        len(splits.train),
+        resolve_epoch_mode(cfg.train.epoch_mode),
+    )
     predict = jax.jit(jax.vmap(make_predict_fn(graphdef), in_axes=(0, None, None, None)))
     full_mask = jnp.array(ALL_CHANNELS)
 
@@ -159,16 +188,27 @@ def train_variant(cfg: Config, ds: Dataset, variant: str, out: Path, seeds=None,
         return np.asarray(jnp.mean(jnp.square(pred - val["effects"]) * full_mask, axis=(1, 2, 3)))
 
     def save(epoch):
-        state = {"params": params, "opt_state": opt_state, "best_params": best_params,
-                 "best_val": best_val, "epoch": epoch}
+        state = {
+            "params": params,
+            "opt_state": opt_state,
+            "best_params": best_params,
+            "best_val": best_val,
+            "epoch": epoch,
+        }
         last_mgr.save(epoch, args=ocp.args.StandardSave(state))
         best_mgr.save(epoch, args=ocp.args.StandardSave({"params": best_params}), force=True)
         last_mgr.wait_until_finished()
         best_mgr.wait_until_finished()
 
     end = cfg.train.epochs if stop_after is None else min(cfg.train.epochs, start + stop_after)
-    bar = tqdm(range(start, end), initial=start, total=cfg.train.epochs, disable=not progress,
-               desc=f"train {variant} x{len(seeds)} seeds", unit="epoch")
+    bar = tqdm(
+        range(start, end),
+        initial=start,
+        total=cfg.train.epochs,
+        disable=not progress,
+        desc=f"train {variant} x{len(seeds)} seeds",
+        unit="epoch",
+    )
     base_keys = [jax.random.key(s) for s in seeds]
     n_batches = max(len(splits.train) // cfg.train.batch_size, 1)
     with (out / "metrics.jsonl").open("a") as log:
@@ -177,25 +217,40 @@ def train_variant(cfg: Config, ds: Dataset, variant: str, out: Path, seeds=None,
             action_mask, channel_mask = stage_masks(cfg, stage)
             keys = jnp.stack([jax.random.fold_in(k, epoch) for k in base_keys])
             t0 = time.perf_counter()
-            params, opt_state, losses = epoch_fn(params, opt_state, rest, train, keys, action_mask,
-                                                 channel_mask)
+            params, opt_state, losses = epoch_fn(
+                params, opt_state, rest, train, keys, action_mask, channel_mask
+            )
             losses = np.asarray(losses)
             if not np.isfinite(losses).all():
                 seed_i, step_i = np.argwhere(~np.isfinite(losses))[0]
                 raise TrainingError(
                     f"{variant}: NaN/inf loss at epoch {epoch}, step {epoch * n_batches + step_i} "
                     f"(seed {seeds[seed_i]}); the last good checkpoint in {out / 'ckpt' / 'last'} "
-                    "is kept")
+                    "is kept"
+                )
             vl = val_loss(params)
             if stage == 2:
                 better = vl < best_val
                 best_val = np.where(better, vl, best_val)
                 best_params = jax.tree.map(
-                    lambda b, p: jnp.where(better.reshape((-1,) + (1,) * (p.ndim - 1)), p, b),
-                    best_params, params)
-            log.write(json.dumps({"epoch": epoch + 1, "stage": stage, "seconds": time.perf_counter() - t0,
-                                  "train_loss": losses.mean(axis=1).tolist(),
-                                  "val_loss": vl.tolist()}) + "\n")
+                    lambda b, p, better=better: jnp.where(
+                        better.reshape((-1,) + (1,) * (p.ndim - 1)), p, b
+                    ),
+                    best_params,
+                    params,
+                )
+            log.write(
+                json.dumps(
+                    {
+                        "epoch": epoch + 1,
+                        "stage": stage,
+                        "seconds": time.perf_counter() - t0,
+                        "train_loss": losses.mean(axis=1).tolist(),
+                        "val_loss": vl.tolist(),
+                    }
+                )
+                + "\n"
+            )
             log.flush()
             bar.set_postfix(stage=stage, loss=f"{losses.mean():.4f}", val=f"{vl.mean():.4f}")
             if (epoch + 1) % cfg.train.checkpoint_every == 0 or epoch + 1 == end:
@@ -203,5 +258,13 @@ def train_variant(cfg: Config, ds: Dataset, variant: str, out: Path, seeds=None,
     bar.close()
     if start >= end and last_mgr.latest_step() is None:
         save(end)
-    return Trained(cfg, variant, seeds, graphdef, best_params if np.isfinite(best_val).all()
-                   else params, rest, norm, splits)
+    return Trained(
+        cfg,
+        variant,
+        seeds,
+        graphdef,
+        best_params if np.isfinite(best_val).all() else params,
+        rest,
+        norm,
+        splits,
+    )

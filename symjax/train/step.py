@@ -1,4 +1,4 @@
-"""The pure training core: one epoch of minibatch Adam steps as a lax.scan, and batched prediction."""
+"""The pure training core: one epoch of minibatch Adam steps as a lax.scan; batched prediction."""
 
 from __future__ import annotations
 
@@ -67,8 +67,12 @@ def make_predict_fn(graphdef: nnx.GraphDef, chunk: int = 512):
         model = nnx.merge(graphdef, params, rest)
         n = depth.shape[0]
         pad = (-n) % chunk
-        d = jnp.pad(depth, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(-1, chunk, *depth.shape[1:])
-        a = jnp.pad(actions, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(-1, chunk, *actions.shape[1:])
+        d = jnp.pad(depth, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(
+            -1, chunk, *depth.shape[1:]
+        )
+        a = jnp.pad(actions, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(
+            -1, chunk, *actions.shape[1:]
+        )
         out = jax.lax.map(lambda xs: model(xs[0], xs[1]), (d, a))
         return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:])[:n], out)
 
