@@ -32,13 +32,17 @@ def physical_effect_error_cm(cfg: Config, ds, agent, rows: np.ndarray, backend: 
             continue
         m = ds.arrays["object"][rows] == j
         scene = build_scene(name)
-        traj = agent.controller.trajectory(int(np.bincount(zo[m]).argmax()), za[m],
-                                           ds.arrays["init_pos"][sel], HOME_CTRL)
+        traj = agent.controller.trajectory(
+            int(np.bincount(zo[m]).argmax()), za[m], ds.arrays["init_pos"][sel], HOME_CTRL
+        )
         engine = make_engine(scene, cfg.sim.n_sub, backend)
         try:
             qpos = np.stack([scene.home_qpos(p) for p in ds.arrays["init_pos"][sel]])
-            rec = readings(scene, engine.run(qpos, np.asarray(traj, np.float32)).sensordata,
-                           cfg.sim.contact_threshold)
+            rec = readings(
+                scene,
+                engine.run(qpos, np.asarray(traj, np.float32)).sensordata,
+                cfg.sim.contact_threshold,
+            )
         finally:
             engine.close()
         gap = np.abs(rec["positions"] - ds.arrays["positions"][sel]).sum(-1)
@@ -46,8 +50,14 @@ def physical_effect_error_cm(cfg: Config, ds, agent, rows: np.ndarray, backend: 
     return float(100 * np.concatenate(errs).mean())
 
 
-def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto",
-         progress: bool = True, n_rows: int = 100) -> dict:
+def main(
+    cfg: Config,
+    data: str | Path,
+    out: str | Path,
+    backend: str = "auto",
+    progress: bool = True,
+    n_rows: int = 100,
+) -> dict:
     from symjax.agent import build_agent
     from symjax.models.bottleneck import int_to_bits
     from symjax.models.cnmp import gammas_from_symbols
@@ -57,17 +67,25 @@ def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto",
 
     out = Path(out)
     ds = load_dataset(data)
-    trained = train_variant(cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1],
-                            progress=progress)
+    trained = train_variant(
+        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=progress
+    )
     agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
     test = trained.splits.test[:n_rows]
     zo, za = symbols(trained, ds, test)
-    gam = gammas_from_symbols(np.asarray(int_to_bits(zo, cfg.model.s_o)),
-                              np.asarray(int_to_bits(za, cfg.model.s_a)), ds.arrays["init_pos"][test])
-    res = {"trajectory_error_rad": trajectory_error_rad(agent.controller, ds.arrays["actions"][test],
-                                                        np.asarray(gam)),
-           "physical_effect_error_cm": physical_effect_error_cm(cfg, ds, agent, test, backend),
-           "rows": int(len(test)), "preset": cfg.preset}
+    gam = gammas_from_symbols(
+        np.asarray(int_to_bits(zo, cfg.model.s_o)),
+        np.asarray(int_to_bits(za, cfg.model.s_a)),
+        ds.arrays["init_pos"][test],
+    )
+    res = {
+        "trajectory_error_rad": trajectory_error_rad(
+            agent.controller, ds.arrays["actions"][test], np.asarray(gam)
+        ),
+        "physical_effect_error_cm": physical_effect_error_cm(cfg, ds, agent, test, backend),
+        "rows": int(len(test)),
+        "preset": cfg.preset,
+    }
     (out / "cnmp_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res
 

@@ -23,8 +23,14 @@ def summarise(errors: dict[str, np.ndarray]) -> tuple[dict, dict]:
     """effect_error_cm and effect_error_pvalues of DESIGN.md's results.json."""
     from scipy import stats
 
-    table = {v: {"mean": float(e.mean()), "std": float(e.std(ddof=1)) if len(e) > 1 else 0.0,
-                 "runs": [float(x) for x in e]} for v, e in errors.items()}
+    table = {
+        v: {
+            "mean": float(e.mean()),
+            "std": float(e.std(ddof=1)) if len(e) > 1 else 0.0,
+            "runs": [float(x) for x in e],
+        }
+        for v, e in errors.items()
+    }
     pvalues = {}
     if "ours" in errors:
         for v in ("single_stage", "fully_connected"):
@@ -84,8 +90,9 @@ def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
     return [p2.name, p3.name]
 
 
-def main(cfg: Config, data: str | Path, out: str | Path, variants=None, seeds=None,
-         progress: bool = True) -> dict:
+def main(
+    cfg: Config, data: str | Path, out: str | Path, variants=None, seeds=None, progress: bool = True
+) -> dict:
     """Train (or resume) every variant on `data`, evaluate on the held-out split, write
     out/results.json (effect_error_cm, effect_error_pvalues, symbols) and out/figures/."""
     from symjax.train.evaluate import effect_errors_cm, symbol_stats
@@ -106,10 +113,17 @@ def main(cfg: Config, data: str | Path, out: str | Path, variants=None, seeds=No
             figures = learned_effects_figure(trained["ours"], ds, out / "figures")
         except ImportError as exc:  # matplotlib missing (e.g. a bare GPU box): numbers still count
             print(f"figures skipped: {exc}")
-    res = {"schema_version": 1, "preset": cfg.preset, "effect_error_cm": table,
-           "effect_error_pvalues": pvalues, "paper_effect_error_cm": PAPER_CM,
-           "symbols": sym, "figures": figures, "test_rows": int(len(trained[variants[0]].splits.test)),
-           "seeds": list(trained[variants[0]].seeds)}
+    res = {
+        "schema_version": 1,
+        "preset": cfg.preset,
+        "effect_error_cm": table,
+        "effect_error_pvalues": pvalues,
+        "paper_effect_error_cm": PAPER_CM,
+        "symbols": sym,
+        "figures": figures,
+        "test_rows": int(len(trained[variants[0]].splits.test)),
+        "seeds": list(trained[variants[0]].seeds),
+    }
     (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res
 

@@ -23,44 +23,78 @@ PAPER_TASK2_PCT = {"cube": 55.0, "block_x": 40.0, "block_y": 45.0, "block_z": 70
 
 def _summary(values: list[float]) -> dict:
     v = np.asarray(values, np.float64)
-    return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
-            "runs": [float(x) for x in v]}
+    return {
+        "mean": float(v.mean()),
+        "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
+        "runs": [float(x) for x in v],
+    }
 
 
-def main(cfg: Config, data: str | Path, out: str | Path, backend: str = "auto",
-         progress: bool = True) -> dict:
+def main(
+    cfg: Config, data: str | Path, out: str | Path, backend: str = "auto", progress: bool = True
+) -> dict:
     from symjax.agent import build_agent
     from symjax.run_tasks import object_symbol, run_task
     from symjax.train.loop import train_variant
 
     out = Path(out)
     ds = load_dataset(data)
-    trained = train_variant(cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1],
-                            progress=progress)
+    trained = train_variant(
+        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=progress
+    )
     agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
     t1, t2, detail = {}, {}, {}
     for obj in cfg.plan.task_objects:
         z_o = object_symbol(trained, obj, cfg)
         err, succ, replans = [], [], []
         for run in range(cfg.plan.runs):
-            r1 = run_task(cfg, 1, obj, z_o, agent.library, agent.controller,
-                          cfg.plan.tests_per_object, seed=run, backend=backend)
-            r2 = run_task(cfg, 2, obj, z_o, agent.library, agent.controller,
-                          cfg.plan.tests_per_object, seed=run, backend=backend)
+            r1 = run_task(
+                cfg,
+                1,
+                obj,
+                z_o,
+                agent.library,
+                agent.controller,
+                cfg.plan.tests_per_object,
+                seed=run,
+                backend=backend,
+            )
+            r2 = run_task(
+                cfg,
+                2,
+                obj,
+                z_o,
+                agent.library,
+                agent.controller,
+                cfg.plan.tests_per_object,
+                seed=run,
+                backend=backend,
+            )
             err.append(float(r1["errors_cm"].mean()))
             succ.append(100.0 * float(r2["success"].mean()))
             replans.append(float(np.mean(np.r_[r1["replans"], r2["replans"]])))
             if run == 0:
-                detail[obj] = {"z_o": z_o, "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
-                               "task1_reached_in_plan": [bool(e.plan.reached or e.replans)
-                                                         for e in r1["episodes"]],
-                               "task2_success": r2["success"].tolist()}
+                detail[obj] = {
+                    "z_o": z_o,
+                    "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
+                    "task1_reached_in_plan": [
+                        bool(e.plan.reached or e.replans) for e in r1["episodes"]
+                    ],
+                    "task2_success": r2["success"].tolist(),
+                }
         t1[obj] = {"ours": _summary(err)}
         t2[obj] = {"ours": _summary(succ)}
         detail[obj]["mean_replans"] = float(np.mean(replans))
-    res = {"schema_version": 1, "preset": cfg.preset, "task1_error_cm": t1, "task2_success_pct": t2,
-           "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
-           "tests_per_object": cfg.plan.tests_per_object, "runs": cfg.plan.runs, "detail": detail}
+    res = {
+        "schema_version": 1,
+        "preset": cfg.preset,
+        "task1_error_cm": t1,
+        "task2_success_pct": t2,
+        "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
+        "tests_per_object": cfg.plan.tests_per_object,
+        "runs": cfg.plan.runs,
+        "detail": detail,
+    }
     (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res
 
@@ -78,5 +112,7 @@ if __name__ == "__main__":
     a = ap.parse_args()
     r = main(get_config(a.preset), a.data, a.out, a.backend)
     for obj in r["task1_error_cm"]:
-        print(f"{obj:<10} task1 {r['task1_error_cm'][obj]['ours']['mean']:6.2f} cm   "
-              f"task2 {r['task2_success_pct'][obj]['ours']['mean']:5.1f} %")
+        print(
+            f"{obj:<10} task1 {r['task1_error_cm'][obj]['ours']['mean']:6.2f} cm   "
+            f"task2 {r['task2_success_pct'][obj]['ours']['mean']:5.1f} %"
+        )

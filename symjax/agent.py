@@ -20,8 +20,9 @@ class Agent:
     seed_index: int = 0
 
 
-def build_agent(cfg: Config, ds: Dataset, trained, out: str | Path, seed_index: int = 0,
-                progress: bool = True) -> Agent:
+def build_agent(
+    cfg: Config, ds: Dataset, trained, out: str | Path, seed_index: int = 0, progress: bool = True
+) -> Agent:
     """Library of seed `seed_index` (saved to out/library.npz) and a CNMP trained on the training
     rows with gamma = [z_a, z_o, p_0] from that seed's hard symbols (out/cnmp, resumable)."""
     import jax.numpy as jnp
@@ -36,9 +37,12 @@ def build_agent(cfg: Config, ds: Dataset, trained, out: str | Path, seed_index: 
     library.save(out / "library.npz")
     rows = trained.splits.train
     zo, za = symbols(trained, ds, rows, seed_index)
-    gammas = gammas_from_symbols(np.asarray(int_to_bits(jnp.asarray(zo), cfg.model.s_o)),
-                                 np.asarray(int_to_bits(jnp.asarray(za), cfg.model.s_a)),
-                                 ds.arrays["init_pos"][rows])
-    controller = train_cnmp(cfg, ds.arrays["actions"][rows], np.asarray(gammas), out / "cnmp",
-                            progress=progress)
+    gammas = gammas_from_symbols(
+        np.asarray(int_to_bits(jnp.asarray(zo), cfg.model.s_o)),
+        np.asarray(int_to_bits(jnp.asarray(za), cfg.model.s_a)),
+        ds.arrays["init_pos"][rows],
+    )
+    controller = train_cnmp(
+        cfg, ds.arrays["actions"][rows], np.asarray(gammas), out / "cnmp", progress=progress
+    )
     return Agent(trained, library, controller, seed_index)

@@ -19,14 +19,28 @@ def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
     from symjax.models.bottleneck import binarize, bits_to_int
 
     scene = build_scene(obj)
-    img = depth_images(scene, scene.home_qpos([0.65, 0.0])[None], cfg.sim.camera_height,
-                       cfg.sim.depth_size, cfg.sim.camera_fovy)
+    img = depth_images(
+        scene,
+        scene.home_qpos([0.65, 0.0])[None],
+        cfg.sim.camera_height,
+        cfg.sim.depth_size,
+        cfg.sim.camera_fovy,
+    )
     logits = trained.model(seed_index).object_encoder(jnp.asarray(img))
     return int(bits_to_int(binarize(logits))[0])
 
 
-def run_task(cfg: Config, task: int, obj: str, z_o: int, library, controller, n: int, seed: int,
-             backend: str = "auto") -> dict:
+def run_task(
+    cfg: Config,
+    task: int,
+    obj: str,
+    z_o: int,
+    library,
+    controller,
+    n: int,
+    seed: int,
+    backend: str = "auto",
+) -> dict:
     """n seeded tests of `task` on `obj` planned with object symbol z_o. Task 1 -> errors_cm [n];
     Task 2 -> success [n] bool. Also the episodes, for reports and figures."""
     from symjax.tasks import stacked
@@ -41,8 +55,12 @@ def run_task(cfg: Config, task: int, obj: str, z_o: int, library, controller, n:
         scene = build_scene(obj, h)
         engine = make_engine(scene, cfg.sim.n_sub, backend)
         try:
-            qpos = np.stack([scene.home_qpos(tests.start[i], None if h is None else tests.target_xy[i])
-                             for i in rows])
+            qpos = np.stack(
+                [
+                    scene.home_qpos(tests.start[i], None if h is None else tests.target_xy[i])
+                    for i in rows
+                ]
+            )
             eps = execute(cfg, scene, engine, controller, library, z_o, qpos, tests.goal[rows])
         finally:
             engine.close()
@@ -51,8 +69,14 @@ def run_task(cfg: Config, task: int, obj: str, z_o: int, library, controller, n:
         if h is not None:
             final_target[rows] = tests.target_xy[rows]  # heavy block: barely moves when touched
     final = np.stack([ep.final for ep in episodes])
-    out = {"task": task, "object": obj, "z_o": z_o, "episodes": episodes, "tests": tests,
-           "replans": np.array([ep.replans for ep in episodes])}
+    out = {
+        "task": task,
+        "object": obj,
+        "z_o": z_o,
+        "episodes": episodes,
+        "tests": tests,
+        "replans": np.array([ep.replans for ep in episodes]),
+    }
     if task == 1:
         out["errors_cm"] = 100 * np.linalg.norm(final - tests.goal, axis=1)
     else:

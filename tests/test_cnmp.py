@@ -77,15 +77,22 @@ def test_gaussian_nll_matches_the_closed_form_and_masks():
     want = 7 * (0.5 * 0.25 + np.log(2.0) + 0.5 * np.log(2 * np.pi))
     np.testing.assert_allclose(gaussian_nll(mean, std, x), want, rtol=1e-6)
     x_bad = x.at[0, 1].set(jnp.inf)
-    np.testing.assert_allclose(gaussian_nll(mean, std, x_bad, jnp.array([[1.0, 0.0]])), want,
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        gaussian_nll(mean, std, x_bad, jnp.array([[1.0, 0.0]])), want, rtol=1e-6
+    )
 
 
 def test_sample_batch_shapes_and_masks(debug_cfg):
     c, T = dataclasses.replace(debug_cfg.cnmp, max_context=5), 20
     trajs = jnp.asarray(_sines(6, T))
-    b = sample_batch(jax.random.key(0), trajs, jnp.asarray(_gammas(6, 0)), jnp.arange(4),
-                     c.max_context, c.n_targets)
+    b = sample_batch(
+        jax.random.key(0),
+        trajs,
+        jnp.asarray(_gammas(6, 0)),
+        jnp.arange(4),
+        c.max_context,
+        c.n_targets,
+    )
     assert b["obs"].shape == (4, c.max_context, 1 + 7 + G) and b["obs_mask"].shape == (4, 5)
     assert b["t_target"].shape == (4, c.n_targets, 1) and b["target"].shape == (4, c.n_targets, 7)
     n_obs = np.asarray(b["obs_mask"]).sum(1)
@@ -132,8 +139,15 @@ def test_generate_reproduces_each_family_from_gamma_alone(debug_cfg, tmp_path):
     up, down = _sines(n, T, 1.0, seed=0), _sines(n, T, -1.0, seed=1)
     actions = np.concatenate([up, down])
     gammas = np.concatenate([_gammas(n, 0, seed=2), _gammas(n, 1, seed=3)])
-    cfg = _cfg(debug_cfg, encoder_hidden=(64, 64), decoder_hidden=(64, 64), lr=3e-3, epochs=400,
-               batch_size=16, checkpoint_every=400)
+    cfg = _cfg(
+        debug_cfg,
+        encoder_hidden=(64, 64),
+        decoder_hidden=(64, 64),
+        lr=3e-3,
+        epochs=400,
+        batch_size=16,
+        checkpoint_every=400,
+    )
     ctl = train_cnmp(cfg, actions, gammas, tmp_path / "c", progress=False)
     gap = float(np.mean(np.abs(up - down)[..., :6]))
     err = trajectory_error_rad(ctl, actions, gammas)
@@ -166,8 +180,9 @@ def test_scan_and_loop_epochs_agree(debug_cfg, tmp_path):
     actions, gammas = _sines(10, debug_cfg.sim.T), _gammas(10, 0)
     runs = []
     for mode in ("scan", "loop"):
-        cfg = dataclasses.replace(_cfg(debug_cfg, epochs=2),
-                                  train=dataclasses.replace(debug_cfg.train, epoch_mode=mode))
+        cfg = dataclasses.replace(
+            _cfg(debug_cfg, epochs=2), train=dataclasses.replace(debug_cfg.train, epoch_mode=mode)
+        )
         runs.append(train_cnmp(cfg, actions, gammas, tmp_path / mode, progress=False))
     for x, y in zip(*(jax.tree.leaves(r.params) for r in runs), strict=True):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-5)
@@ -176,11 +191,11 @@ def test_scan_and_loop_epochs_agree(debug_cfg, tmp_path):
 def test_nan_loss_stops_with_epoch_and_step_named(debug_cfg, tmp_path):
     cfg = _cfg(debug_cfg, lr=float("nan"))
     with pytest.raises(TrainingError, match=r"NaN/inf loss at epoch \d+, step \d+"):
-        train_cnmp(cfg, _sines(10, debug_cfg.sim.T), _gammas(10, 0), tmp_path / "n",
-                   progress=False)
+        train_cnmp(cfg, _sines(10, debug_cfg.sim.T), _gammas(10, 0), tmp_path / "n", progress=False)
 
 
 def test_bad_gamma_width_is_refused(debug_cfg, tmp_path):
     with pytest.raises(TrainingError, match="gammas must be"):
-        train_cnmp(debug_cfg, _sines(4, 10), np.zeros((4, 3), np.float32), tmp_path / "b",
-                   progress=False)
+        train_cnmp(
+            debug_cfg, _sines(4, 10), np.zeros((4, 3), np.float32), tmp_path / "b", progress=False
+        )

@@ -66,6 +66,7 @@ def test_cli_plan(setup, capsys):
     assert "unknown object" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # ~25 s: trains two more agents; table2 covers the same machinery
 def test_bit_ablation_end_to_end(setup):
     from experiments.fig_bit_ablation import main
 

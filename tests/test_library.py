@@ -16,8 +16,9 @@ def test_support_counts_and_mask():
 
 def test_round_trip_and_bad_files(tmp_path):
     rng = np.random.default_rng(0)
-    lib = EffectLibrary(rng.normal(size=(8, 32, 6, 3)).astype(np.float32),
-                        rng.integers(0, 9, (8, 32)), threshold=3)
+    lib = EffectLibrary(
+        rng.normal(size=(8, 32, 6, 3)).astype(np.float32), rng.integers(0, 9, (8, 32)), threshold=3
+    )
     path = lib.save(tmp_path / "lib.npz")
     back = EffectLibrary.load(path)
     np.testing.assert_array_equal(back.E, lib.E)
@@ -42,7 +43,9 @@ def test_library_from_a_trained_debug_model(tmp_path, debug_cfg):
     from symjax.library import build_library
     from symjax.train.loop import train_variant
 
-    cfg = dataclasses.replace(debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu"))
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
+    )
     collect(cfg, tmp_path / "ds", progress=False)
     ds = load_dataset(tmp_path / "ds")
     tr = train_variant(cfg, ds, "ours", tmp_path / "tr", seeds=(0,), progress=False)
@@ -53,6 +56,7 @@ def test_library_from_a_trained_debug_model(tmp_path, debug_cfg):
     from symjax.train.evaluate import symbols
 
     zo, za = symbols(tr, ds, tr.splits.train[:1])
-    pred, _, _ = tr.predict(ds.arrays["depth"][tr.splits.train[:1]],
-                            ds.arrays["actions"][tr.splits.train[:1]])
+    pred, _, _ = tr.predict(
+        ds.arrays["depth"][tr.splits.train[:1]], ds.arrays["actions"][tr.splits.train[:1]]
+    )
     np.testing.assert_allclose(lib.E[zo[0], za[0]], pred[0, 0, :, :3], atol=1e-5)

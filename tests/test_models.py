@@ -17,7 +17,9 @@ def test_gumbel_sigmoid_hard_is_binary_with_finite_nonzero_gradient():
     logits = jnp.array([-2.0, -0.3, 0.0, 0.7, 3.0])
     out = gumbel_sigmoid(jax.random.key(0), logits)
     assert set(np.unique(np.asarray(out))) <= {0.0, 1.0}
-    g = jax.grad(lambda x: jnp.sum(gumbel_sigmoid(jax.random.key(0), x) * jnp.arange(1.0, 6.0)))(logits)
+    g = jax.grad(lambda x: jnp.sum(gumbel_sigmoid(jax.random.key(0), x) * jnp.arange(1.0, 6.0)))(
+        logits
+    )
     assert np.all(np.isfinite(g)) and np.all(np.abs(np.asarray(g)) > 0)
 
 
@@ -87,9 +89,11 @@ def test_jitted_train_step_lowers_the_loss_on_a_fixed_batch(debug_cfg, fully_con
     tx = optax.adam(3e-3)
     opt = tx.init(params)
     rng = np.random.default_rng(0)
-    data = {"depth": jnp.asarray(rng.uniform(0.4, 0.5, (8, 64, 64)), jnp.float32),
-            "actions": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
-            "effects": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32)}
+    data = {
+        "depth": jnp.asarray(rng.uniform(0.4, 0.5, (8, 64, 64)), jnp.float32),
+        "actions": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
+        "effects": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
+    }
     step = jax.jit(make_step_fn(graphdef, tx), donate_argnums=(0, 1))
     idx, ones = jnp.arange(8), jnp.ones(debug_cfg.model.s_a)
     losses = []
@@ -107,9 +111,11 @@ def test_scan_epoch_equals_the_same_steps(debug_cfg):
     graphdef, params, rest = nnx.split(model, nnx.Param, ...)
     tx = optax.adam(1e-3)
     rng = np.random.default_rng(0)
-    data = {"depth": jnp.asarray(rng.uniform(0.4, 0.5, (12, 64, 64)), jnp.float32),
-            "actions": jnp.asarray(rng.normal(size=(12, T, 7)), jnp.float32),
-            "effects": jnp.asarray(rng.normal(size=(12, T, 7)), jnp.float32)}
+    data = {
+        "depth": jnp.asarray(rng.uniform(0.4, 0.5, (12, 64, 64)), jnp.float32),
+        "actions": jnp.asarray(rng.normal(size=(12, T, 7)), jnp.float32),
+        "effects": jnp.asarray(rng.normal(size=(12, T, 7)), jnp.float32),
+    }
     stack = lambda t: jax.tree.map(lambda x: jnp.stack([x, x]), t)  # noqa: E731
     keys = jnp.stack([jax.random.key(0), jax.random.key(1)])
     args = (rest, data, keys, jnp.ones(debug_cfg.model.s_a), jnp.ones(7))

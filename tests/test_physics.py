@@ -124,8 +124,13 @@ def test_partial_execution_stops_the_action_and_releases(sim_cfg):
     pick, _ = traj(pos, jnp.asarray(scene.half_extent), PICK_X, 1.5, 0.15, sim_cfg.T)
     part = jax.jit(partial_execution, static_argnums=2)
     n_epi = 15
-    ctrl = np.stack([np.asarray(part(push, 26, n_epi)), np.asarray(part(push, sim_cfg.T, n_epi)),
-                     np.asarray(part(pick, 29, n_epi))])
+    ctrl = np.stack(
+        [
+            np.asarray(part(push, 26, n_epi)),
+            np.asarray(part(push, sim_cfg.T, n_epi)),
+            np.asarray(part(pick, 29, n_epi)),
+        ]
+    )
     assert ctrl.shape == (3, sim_cfg.T + n_epi, 7)
     np.testing.assert_array_equal(ctrl[0, :26], np.asarray(push)[:26])
     qpos = np.stack([scene.home_qpos(np.asarray(pos))] * 3)

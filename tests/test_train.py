@@ -15,7 +15,9 @@ from symjax.train.loop import TrainingError, stage_of, train_variant
 def ds_dir(tmp_path_factory, debug_cfg):
     from symjax.data.collect import collect
 
-    cfg = dataclasses.replace(debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu"))
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
+    )
     out = tmp_path_factory.mktemp("ds")
     collect(cfg, out, progress=False)
     return out
@@ -38,8 +40,11 @@ def test_stage_schedule(debug_cfg):
 
 def _cfg(debug_cfg, epochs=4):
     return dataclasses.replace(
-        debug_cfg, train=dataclasses.replace(debug_cfg.train, epochs=epochs, stage1_epochs=2,
-                                             checkpoint_every=1, seeds=(0,)))
+        debug_cfg,
+        train=dataclasses.replace(
+            debug_cfg.train, epochs=epochs, stage1_epochs=2, checkpoint_every=1, seeds=(0,)
+        ),
+    )
 
 
 def test_resume_ends_where_an_uninterrupted_run_ends(ds_dir, debug_cfg, tmp_path):
@@ -53,7 +58,9 @@ def test_resume_ends_where_an_uninterrupted_run_ends(ds_dir, debug_cfg, tmp_path
         np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
     lines = [json.loads(s) for s in (tmp_path / "cut" / "metrics.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in lines] == [1, 2, 3, 4]
-    assert (tmp_path / "full" / "ckpt" / "best").exists() and (tmp_path / "full" / "norm.json").exists()
+    assert (tmp_path / "full" / "ckpt" / "best").exists() and (
+        tmp_path / "full" / "norm.json"
+    ).exists()
 
 
 def test_checkpoint_round_trip_predicts_the_same(ds_dir, debug_cfg, tmp_path):
@@ -97,5 +104,7 @@ def test_train_refuses_a_corrupt_dataset(ds_dir, tmp_path, capsys):
     m = json.loads((bad / "manifest.json").read_text())
     m["schema_version"] = 99
     (bad / "manifest.json").write_text(json.dumps(m))
-    assert main(["train", "--preset", "debug", "--data", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert (
+        main(["train", "--preset", "debug", "--data", str(bad), "--out", str(tmp_path / "o")]) == 2
+    )
     assert "schema_version" in capsys.readouterr().err

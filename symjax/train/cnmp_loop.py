@@ -19,9 +19,9 @@ from tqdm.auto import tqdm
 from symjax.config import Config
 from symjax.models.bottleneck import int_to_bits
 from symjax.models.cnmp import (
-    gammas_from_symbols,
     CNMP,
     N_JOINTS,
+    gammas_from_symbols,
     generate,
     make_epoch_fn,
     make_step_fn,
@@ -43,8 +43,9 @@ class TrajNorm:
     def fit(cls, trajs: np.ndarray) -> TrajNorm:
         """trajs [N, T, 7] raw."""
         flat = np.asarray(trajs).reshape(-1, trajs.shape[-1]).astype(np.float64)
-        return cls(flat.mean(0).astype(np.float32),
-                   np.maximum(flat.std(0), 1e-6).astype(np.float32))
+        return cls(
+            flat.mean(0).astype(np.float32), np.maximum(flat.std(0), 1e-6).astype(np.float32)
+        )
 
     def standardise(self, x: np.ndarray) -> np.ndarray:
         return ((np.asarray(x) - self.mean) / self.std).astype(np.float32)
@@ -94,8 +95,14 @@ class Controller:
 
     def generate(self, gamma, theta0_raw) -> tuple[np.ndarray, np.ndarray]:
         """gamma [..., G], theta0_raw [..., 7] -> (mean [..., T, 7], std [..., T, 7]) raw units."""
-        mean, std = _generate(self.graphdef, self.params, self.rest, jnp.asarray(gamma),
-                              jnp.asarray(self.norm.standardise(theta0_raw)), self.T)
+        mean, std = _generate(
+            self.graphdef,
+            self.params,
+            self.rest,
+            jnp.asarray(gamma),
+            jnp.asarray(self.norm.standardise(theta0_raw)),
+            self.T,
+        )
         return self.norm.raw(mean), np.asarray(std) * self.norm.std
 
     def trajectory(self, z_o, z_a, p0, theta0_raw) -> np.ndarray:
@@ -105,13 +112,15 @@ class Controller:
         zo, za = _bits(z_o, self.s_o, "z_o"), _bits(z_a, self.s_a, "z_a")
         p0, theta0 = np.asarray(p0, np.float32), np.asarray(theta0_raw, np.float32)
         batch = np.broadcast_shapes(zo.shape[:-1], za.shape[:-1], p0.shape[:-1], theta0.shape[:-1])
-        gamma = np.asarray(gammas_from_symbols(*(np.broadcast_to(x, batch + x.shape[-1:])
-                                                 for x in (zo, za, p0))))
+        gamma = np.asarray(
+            gammas_from_symbols(*(np.broadcast_to(x, batch + x.shape[-1:]) for x in (zo, za, p0)))
+        )
         return self.generate(gamma, np.broadcast_to(theta0, batch + theta0.shape[-1:]))[0]
 
 
-def trajectory_error_rad(controller: Controller, actions_raw: np.ndarray,
-                         gammas: np.ndarray) -> float:
+def trajectory_error_rad(
+    controller: Controller, actions_raw: np.ndarray, gammas: np.ndarray
+) -> float:
     """Mean absolute error (rad) over demonstrations, time and the 6 arm joints of the trajectories
     generated from (gamma, recorded theta_0) against the recorded ones. actions_raw [N, T, 7]."""
     actions_raw = np.asarray(actions_raw, np.float32)
@@ -124,8 +133,10 @@ def _epoch_runner(graphdef, tx, cfg: Config, n: int, mode: str):
     "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python."""
     c = cfg.cnmp
     if mode == "scan":
-        return jax.jit(make_epoch_fn(graphdef, tx, c.batch_size, c.max_context, c.n_targets),
-                       donate_argnums=(0, 1))
+        return jax.jit(
+            make_epoch_fn(graphdef, tx, c.batch_size, c.max_context, c.n_targets),
+            donate_argnums=(0, 1),
+        )
     plan = jax.jit(lambda k: random_batches(k, n, c.batch_size))
     step = jax.jit(make_step_fn(graphdef, tx, c.max_context, c.n_targets), donate_argnums=(0, 1))
 
@@ -147,8 +158,14 @@ def _truncate_metrics(path: Path, epoch: int) -> None:
         path.write_text("".join(s + "\n" for s in keep))
 
 
-def train_cnmp(cfg: Config, actions: np.ndarray, gammas: np.ndarray, out: Path,
-               progress: bool = True, stop_after: int | None = None) -> Controller:
+def train_cnmp(
+    cfg: Config,
+    actions: np.ndarray,
+    gammas: np.ndarray,
+    out: Path,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> Controller:
     """Train the CNMP on demonstrations actions [N, T, 7] (raw) with task parameters
     gammas [N, s_a + s_o + 3], resuming from out/ckpt/last if present.
 
@@ -161,8 +178,9 @@ def train_cnmp(cfg: Config, actions: np.ndarray, gammas: np.ndarray, out: Path,
     if actions.ndim != 3 or actions.shape[-1] != N_JOINTS:
         raise TrainingError(f"cnmp: actions must be [N, T, {N_JOINTS}], got {actions.shape}")
     if gammas.shape != (actions.shape[0], G):
-        raise TrainingError(f"cnmp: gammas must be [N={actions.shape[0]}, s_a + s_o + 3 = {G}], "
-                            f"got {gammas.shape}")
+        raise TrainingError(
+            f"cnmp: gammas must be [N={actions.shape[0]}, s_a + s_o + 3 = {G}], got {gammas.shape}"
+        )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     norm = TrajNorm.fit(actions)
@@ -175,8 +193,9 @@ def train_cnmp(cfg: Config, actions: np.ndarray, gammas: np.ndarray, out: Path,
     tx = optax.adam(c.lr)
     opt_state = tx.init(params)
     start = 0
-    mgr = ocp.CheckpointManager((out / "ckpt" / "last").resolve(),
-                                options=ocp.CheckpointManagerOptions(max_to_keep=1))
+    mgr = ocp.CheckpointManager(
+        (out / "ckpt" / "last").resolve(), options=ocp.CheckpointManagerOptions(max_to_keep=1)
+    )
     if mgr.latest_step() is not None:
         template = {"params": params, "opt_state": opt_state, "epoch": 0}
         state = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore(template))
@@ -184,30 +203,48 @@ def train_cnmp(cfg: Config, actions: np.ndarray, gammas: np.ndarray, out: Path,
     _truncate_metrics(out / "metrics.jsonl", start)
 
     def save(epoch):
-        mgr.save(epoch, args=ocp.args.StandardSave(
-            {"params": params, "opt_state": opt_state, "epoch": epoch}))
+        mgr.save(
+            epoch,
+            args=ocp.args.StandardSave({"params": params, "opt_state": opt_state, "epoch": epoch}),
+        )
         mgr.wait_until_finished()
 
     epoch_fn = _epoch_runner(graphdef, tx, cfg, n, resolve_epoch_mode(cfg.train.epoch_mode))
     end = c.epochs if stop_after is None else min(c.epochs, start + stop_after)
     n_steps = -(-n // c.batch_size)
     base_key = jax.random.key(c.seed)
-    bar = tqdm(range(start, end), initial=start, total=c.epochs, disable=not progress,
-               desc="train cnmp", unit="epoch")
+    bar = tqdm(
+        range(start, end),
+        initial=start,
+        total=c.epochs,
+        disable=not progress,
+        desc="train cnmp",
+        unit="epoch",
+    )
     with (out / "metrics.jsonl").open("a") as log:
         for epoch in bar:
             t0 = time.perf_counter()
-            params, opt_state, losses = epoch_fn(params, opt_state, rest, data,
-                                                 jax.random.fold_in(base_key, epoch))
+            params, opt_state, losses = epoch_fn(
+                params, opt_state, rest, data, jax.random.fold_in(base_key, epoch)
+            )
             losses = np.asarray(losses)
             if not np.isfinite(losses).all():
                 step_i = int(np.argwhere(~np.isfinite(losses))[0, 0])
                 raise TrainingError(
                     f"cnmp: NaN/inf loss at epoch {epoch}, step {step_i} (global step "
                     f"{epoch * n_steps + step_i}); the last good checkpoint in "
-                    f"{out / 'ckpt' / 'last'} is kept")
-            log.write(json.dumps({"epoch": epoch + 1, "seconds": time.perf_counter() - t0,
-                                  "train_nll": float(losses.mean())}) + "\n")
+                    f"{out / 'ckpt' / 'last'} is kept"
+                )
+            log.write(
+                json.dumps(
+                    {
+                        "epoch": epoch + 1,
+                        "seconds": time.perf_counter() - t0,
+                        "train_nll": float(losses.mean()),
+                    }
+                )
+                + "\n"
+            )
             log.flush()
             bar.set_postfix(nll=f"{losses.mean():.4f}")
             if (epoch + 1) % c.checkpoint_every == 0 or epoch + 1 == end:

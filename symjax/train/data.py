@@ -38,7 +38,9 @@ def stratified_split(objects: np.ndarray, n_test: int, seed: int) -> tuple[np.nd
     """Indices (rest, test): test has n_test rows with each object's share of the data."""
     n = len(objects)
     if not 0 < n_test < n:
-        raise DatasetError(f"test size {n_test} must be between 1 and {n - 1} (dataset has {n} rows)")
+        raise DatasetError(
+            f"test size {n_test} must be between 1 and {n - 1} (dataset has {n} rows)"
+        )
     rng = np.random.default_rng(seed)
     test = []
     labels, counts = np.unique(objects, return_counts=True)
