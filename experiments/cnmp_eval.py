@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 from symjax.config import Config
-from symjax.data.dataset import load_dataset
 
 
 def physical_effect_error_cm(cfg: Config, ds, agent, rows: np.ndarray, backend: str) -> float:
@@ -58,19 +57,15 @@ def main(
     progress: bool = True,
     n_rows: int = 100,
 ) -> dict:
-    from symjax.agent import build_agent
+    from symjax.agent import train_agent
     from symjax.models.bottleneck import int_to_bits
     from symjax.models.cnmp import gammas_from_symbols
     from symjax.train.cnmp_loop import trajectory_error_rad
     from symjax.train.evaluate import symbols
-    from symjax.train.loop import train_variant
 
     out = Path(out)
-    ds = load_dataset(data)
-    trained = train_variant(
-        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=progress
-    )
-    agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
+    ds, agent = train_agent(cfg, data, out, progress)
+    trained = agent.trained
     test = trained.splits.test[:n_rows]
     zo, za = symbols(trained, ds, test)
     gam = gammas_from_symbols(
@@ -91,14 +86,7 @@ def main(
 
 
 if __name__ == "__main__":
-    import argparse
+    from experiments._cli import experiment_args
 
-    from symjax.config import get_config
-
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--backend", default="auto")
-    a = ap.parse_args()
-    print(json.dumps(main(get_config(a.preset), a.data, a.out, a.backend), indent=1))
+    cfg, a = experiment_args(__doc__)
+    print(json.dumps(main(cfg, a.data, a.out, a.backend), indent=1))

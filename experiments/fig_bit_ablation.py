@@ -99,16 +99,7 @@ def _figure(res: dict, out: Path) -> str | None:
 
 
 if __name__ == "__main__":
-    import argparse
+    from experiments._cli import experiment_args
 
-    from symjax.config import get_config
-
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--backend", default="auto")
-    a = ap.parse_args()
-    print(
-        json.dumps(main(get_config(a.preset), a.data, a.out, a.backend)["bit_ablation"], indent=1)
-    )
+    cfg, a = experiment_args(__doc__)
+    print(json.dumps(main(cfg, a.data, a.out, a.backend)["bit_ablation"], indent=1))

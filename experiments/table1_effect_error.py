@@ -129,14 +129,8 @@ def main(
 
 
 if __name__ == "__main__":
-    import argparse
+    from experiments._cli import experiment_args
 
-    from symjax.config import get_config
-
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
-    r = main(get_config(a.preset), a.data, a.out)
+    cfg, a = experiment_args(__doc__)
+    r = main(cfg, a.data, a.out)  # training only: no physics backend
     print(json.dumps(r["effect_error_cm"], indent=1))

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from symjax.config import Config
-from symjax.data.dataset import load_dataset
 
 PAPER_TASK1_CM = {"cube": 4.49, "block_x": 4.78, "block_y": 5.82, "block_z": 5.17}
 PAPER_TASK2_PCT = {"cube": 55.0, "block_x": 40.0, "block_y": 45.0, "block_z": 70.0}
@@ -33,42 +32,30 @@ def _summary(values: list[float]) -> dict:
 def main(
     cfg: Config, data: str | Path, out: str | Path, backend: str = "auto", progress: bool = True
 ) -> dict:
-    from symjax.agent import build_agent
+    from symjax.agent import train_agent
     from symjax.run_tasks import object_symbol, run_task
-    from symjax.train.loop import train_variant
 
     out = Path(out)
-    ds = load_dataset(data)
-    trained = train_variant(
-        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=progress
-    )
-    agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
+    ds, agent = train_agent(cfg, data, out, progress)
+    trained = agent.trained
     t1, t2, detail = {}, {}, {}
     for obj in cfg.plan.task_objects:
         z_o = object_symbol(trained, obj, cfg)
         err, succ, replans = [], [], []
         for run in range(cfg.plan.runs):
-            r1 = run_task(
-                cfg,
-                1,
-                obj,
-                z_o,
-                agent.library,
-                agent.controller,
-                cfg.plan.tests_per_object,
-                seed=run,
-                backend=backend,
-            )
-            r2 = run_task(
-                cfg,
-                2,
-                obj,
-                z_o,
-                agent.library,
-                agent.controller,
-                cfg.plan.tests_per_object,
-                seed=run,
-                backend=backend,
+            r1, r2 = (
+                run_task(
+                    cfg,
+                    task,
+                    obj,
+                    z_o,
+                    agent.library,
+                    agent.controller,
+                    cfg.plan.tests_per_object,
+                    seed=run,
+                    backend=backend,
+                )
+                for task in (1, 2)
             )
             err.append(float(r1["errors_cm"].mean()))
             succ.append(100.0 * float(r2["success"].mean()))
@@ -100,17 +87,10 @@ def main(
 
 
 if __name__ == "__main__":
-    import argparse
+    from experiments._cli import experiment_args
 
-    from symjax.config import get_config
-
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--backend", default="auto")
-    a = ap.parse_args()
-    r = main(get_config(a.preset), a.data, a.out, a.backend)
+    cfg, a = experiment_args(__doc__)
+    r = main(cfg, a.data, a.out, a.backend)
     for obj in r["task1_error_cm"]:
         print(
             f"{obj:<10} task1 {r['task1_error_cm'][obj]['ours']['mean']:6.2f} cm   "

@@ -46,3 +46,17 @@ def build_agent(
         cfg, ds.arrays["actions"][rows], np.asarray(gammas), out / "cnmp", progress=progress
     )
     return Agent(trained, library, controller, seed_index)
+
+
+def train_agent(cfg: Config, data: str | Path, out: str | Path, progress: bool = True):
+    """Load the dataset, train (or resume) the `ours` network of the first seed into out/ours and
+    its agent into out/agent. -> (dataset, agent)."""
+    from symjax.data.dataset import load_dataset
+    from symjax.train.loop import train_variant
+
+    out = Path(out)
+    ds = load_dataset(data)
+    trained = train_variant(
+        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=progress
+    )
+    return ds, build_agent(cfg, ds, trained, out / "agent", progress=progress)

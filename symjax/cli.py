@@ -86,19 +86,13 @@ def cmd_cnmp(args, cfg: Config) -> None:
 
 
 def cmd_plan(args, cfg: Config) -> None:
-    from symjax.agent import build_agent
-    from symjax.data.dataset import load_dataset
+    from symjax.agent import train_agent
     from symjax.run_tasks import object_symbol, run_task
     from symjax.sim.objects import resolve_object
-    from symjax.train.loop import train_variant
 
     obj = resolve_object(args.object)  # unknown names fail before any training
-    ds = load_dataset(args.data)
-    out = Path(args.out)
-    trained = train_variant(
-        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=not args.quiet
-    )
-    agent = build_agent(cfg, ds, trained, out / "agent", progress=not args.quiet)
+    _, agent = train_agent(cfg, args.data, args.out, progress=not args.quiet)
+    trained = agent.trained
     z_o = object_symbol(trained, args.object, cfg)
     res = run_task(
         cfg,
