@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from symjax.sim.objects import MJCF_DIR, ObjectError, ObjectSpec, load_object_spec, resolve_object
+from symjax.sim.objects import MJCF_DIR, ObjectSpec, load_object_spec, resolve_object
 
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 GRIPPER_OPEN = 0.055  # finger joint target (m): inner pad faces 11 cm apart
@@ -154,10 +153,3 @@ def check_mjx(scene: Scene) -> None:
         mjx.put_model(scene.m, impl="jax")
     except NotImplementedError as exc:
         raise SceneError(f"MJX cannot simulate object {scene.name!r}: {exc}") from None
-
-
-def object_file(name: str) -> Path:
-    try:
-        return resolve_object(name).path
-    except ObjectError:
-        raise

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from pathlib import Path
@@ -110,9 +111,13 @@ class Trained:
     def model(self, i: int) -> EffectNet:
         return nnx.merge(self.graphdef, jax.tree.map(lambda x: x[i], self.params), self.rest)
 
+    @functools.cached_property
+    def _predict_fn(self):  # compiled once per Trained, not once per call
+        return jax.jit(jax.vmap(make_predict_fn(self.graphdef), in_axes=(0, None, None, None)))
+
     def predict(self, depth: np.ndarray, actions_raw: np.ndarray):
         """Effects in physical units [S, N, T, 7] and symbols z_o [S, N, s_o], z_a [S, N, s_a]."""
-        fn = jax.jit(jax.vmap(make_predict_fn(self.graphdef), in_axes=(0, None, None, None)))
+        fn = self._predict_fn
         a = (actions_raw - self.norm.action_mean) / self.norm.action_std
         e, zo, za = fn(self.params, self.rest, jnp.asarray(depth), jnp.asarray(a))
         e = np.asarray(e) * self.norm.effect_std + self.norm.effect_mean
