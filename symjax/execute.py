@@ -105,6 +105,7 @@ def execute(
         ep.predicted.append(p0)
         episodes.append(ep)
     partial = _partial_fn(cfg.sim.epilogue_points)
+    home = scene.home_qpos()  # arm at home; object and target parts are copied in per step
     for k in range(cfg.plan.d_max):
         for ep in episodes:  # drift check, then replan with the depth that is left
             if (
@@ -127,7 +128,7 @@ def execute(
         # every episode runs (inactive ones hold still) so MJX sees one batch shape
         full = np.broadcast_to(HOME_CTRL, (len(qpos),) + ctrl.shape[1:]).copy()
         full[active] = ctrl
-        start = np.stack([scene.home_qpos() for _ in qpos])
+        start = np.tile(home, (len(qpos), 1))
         start[:, q : q + 7] = qpos[:, q : q + 7]
         if scene.target_qpos is not None:
             tq = scene.target_qpos

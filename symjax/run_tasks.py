@@ -49,7 +49,6 @@ def run_task(
     tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
     heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))
     episodes = [None] * n
-    final_target = np.full((n, 2), np.nan)
     for h in heights:
         rows = np.arange(n) if h is None else np.nonzero(tests.target_height == h)[0]
         scene = build_scene(obj, h)
@@ -66,8 +65,6 @@ def run_task(
             engine.close()
         for i, ep in zip(rows, eps, strict=True):
             episodes[i] = ep
-        if h is not None:
-            final_target[rows] = tests.target_xy[rows]  # heavy block: barely moves when touched
     final = np.stack([ep.final for ep in episodes])
     out = {
         "task": task,
