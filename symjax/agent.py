@@ -9,7 +9,7 @@ import numpy as np
 
 from symjax.config import Config
 from symjax.data.dataset import Dataset
-from symjax.library import EffectLibrary, build_library
+from symjax.library import EffectLibrary, library_from_symbols
 
 
 @dataclasses.dataclass
@@ -33,10 +33,10 @@ def build_agent(
     from symjax.train.evaluate import symbols
 
     out = Path(out)
-    library = build_library(trained, ds, cfg.plan.support_threshold, seed_index)
-    library.save(out / "library.npz")
     rows = trained.splits.train
-    zo, za = symbols(trained, ds, rows, seed_index)
+    zo, za = symbols(trained, ds, rows, seed_index)  # once: for the support and for gamma
+    library = library_from_symbols(trained, zo, za, cfg.plan.support_threshold, seed_index)
+    library.save(out / "library.npz")
     gammas = gammas_from_symbols(
         np.asarray(int_to_bits(jnp.asarray(zo), cfg.model.s_o)),
         np.asarray(int_to_bits(jnp.asarray(za), cfg.model.s_a)),

@@ -96,16 +96,20 @@ class EffectLibrary:
 
 
 def build_library(trained, ds, threshold: int, seed_index: int = 0) -> EffectLibrary:
-    """The library of one trained seed: decoder over all symbol pairs (once, then to the host),
-    support from the symbols of the training rows."""
-    import jax
-
+    """The library of one trained seed, with support from the symbols of its training rows."""
     from symjax.train.evaluate import symbols
+
+    zo, za = symbols(trained, ds, trained.splits.train, seed_index)
+    return library_from_symbols(trained, zo, za, threshold, seed_index)
+
+
+def library_from_symbols(trained, z_o, z_a, threshold: int, seed_index: int = 0) -> EffectLibrary:
+    """The decoder over all symbol pairs (once, then to the host), support from the training
+    symbols z_o [N], z_a [N] (ints) already computed by the caller."""
+    import jax
 
     s_o, s_a = trained.cfg.model.s_o, trained.cfg.model.s_a
     eff = np.asarray(jax.device_get(decode_all(trained.model(seed_index), s_o, s_a)))
     eff = eff * trained.norm.effect_std + trained.norm.effect_mean
-    zo, za = symbols(trained, ds, trained.splits.train, seed_index)
-    return EffectLibrary(
-        eff[..., :3].astype(np.float32), support_counts(zo, za, s_o, s_a), threshold
-    )
+    support = support_counts(z_o, z_a, s_o, s_a)
+    return EffectLibrary(eff[..., :3].astype(np.float32), support, threshold)
