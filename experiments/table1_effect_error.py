@@ -42,13 +42,13 @@ def summarise(errors: dict[str, np.ndarray]) -> tuple[dict, dict]:
 def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
     """Predicted position trajectories of every action symbol for the object's symbol: x-y and x-z
     projections and a 3D plot (the paper's learned-effects figure)."""
-    import jax.numpy as jnp
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from symjax.models.bottleneck import bits_to_int, int_to_bits
+    from symjax.library import decode_all
+    from symjax.models.bottleneck import bits_to_int
 
     if obj not in ds.objects:
         return []
@@ -57,11 +57,8 @@ def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
     zo_int = np.asarray(bits_to_int(zo[0]))
     z_obj = np.bincount(zo_int).argmax()
     used = np.unique(np.asarray(bits_to_int(za[0])))
-    model = tr.model(0)
-    s_a = tr.cfg.model.s_a
-    za_bits = int_to_bits(jnp.arange(2**s_a), s_a)
-    zo_bits = jnp.tile(int_to_bits(jnp.asarray(z_obj), tr.cfg.model.s_o), (2**s_a, 1))
-    eff = np.asarray(model.decode(zo_bits, za_bits)) * tr.norm.effect_std + tr.norm.effect_mean
+    eff = np.asarray(decode_all(tr.model(0), tr.cfg.model.s_o, tr.cfg.model.s_a)[z_obj])
+    eff = eff * tr.norm.effect_std + tr.norm.effect_mean
     pos = 100 * eff[..., :3]
     out.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
