@@ -116,6 +116,22 @@ def cmd_plan(args, cfg: Config) -> None:
         print("stacked" if res["success"][0] else "not stacked")
 
 
+def cmd_render(args, cfg: Config) -> None:
+    from symjax.render import gl_available, no_gl_notice
+
+    if gl_available() is None:  # before mujoco is imported, so MUJOCO_GL can still be chosen
+        print(no_gl_notice())
+        return
+    from symjax.agent import train_agent
+    from symjax.render import render_videos
+    from symjax.sim.objects import resolve_object
+
+    resolve_object(args.object)  # unknown names fail before any training
+    _, agent = train_agent(cfg, args.data, args.out, progress=not args.quiet)
+    paths = render_videos(cfg, agent, [args.object], [args.task], args.tests, args.out, args.seed)
+    print("\n".join(str(p) for p in paths))
+
+
 def cmd_bench(args, cfg: Config) -> None:
     from symjax.bench import run_bench
 
@@ -178,6 +194,15 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--object", default="cube", help="object name or MJCF path")
     pl.add_argument("--seed", type=int, default=0)
     pl.set_defaults(func=cmd_plan)
+
+    r = sub.add_parser("render", help="videos of planned executions -> out/videos/*.gif")
+    common(r, "runs/quick/plan")
+    r.add_argument("--data", required=True)
+    r.add_argument("--task", type=int, choices=[1, 2], default=1)
+    r.add_argument("--object", default="cube", help="object name or MJCF path")
+    r.add_argument("--tests", type=int, default=2)
+    r.add_argument("--seed", type=int, default=0)
+    r.set_defaults(func=cmd_render)
 
     b = sub.add_parser(
         "bench", help="measure speed on this machine -> results/bench/<machine>.json"

@@ -33,6 +33,10 @@ class Episode:
     replans: int = 0
     cursor: int = 0
     plan_ms: list = dataclasses.field(default_factory=list)  # wall time of each (re)plan
+    # per executed step, for replays and videos: the qpos it started from [nq] and its ctrl
+    # [T + epilogue, 7] (the arm at home, the object where the previous step left it)
+    start_qpos: list = dataclasses.field(default_factory=list)
+    ctrls: list = dataclasses.field(default_factory=list)
 
     @property
     def final(self) -> np.ndarray:
@@ -140,5 +144,7 @@ def execute(
             ep.positions.append(np.asarray(roll.qpos[i, q : q + 3], np.float64))
             ep.predicted.append(ep.plan.positions[ep.cursor + 1])
             ep.executed.append(tuple(int(x) for x in steps[j]))
+            ep.start_qpos.append(start[i].copy())
+            ep.ctrls.append(ctrl[j].copy())
             ep.cursor += 1
     return episodes

@@ -1,0 +1,240 @@
+"""Videos of executed plans: C MuJoCo replays each step, mujoco.Renderer draws it headless."""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+GL_BACKENDS = ("egl", "osmesa")
+# a free camera that shows the arm, its base and the planning area of the table (no MJCF change)
+CAMERA = {"lookat": (0.5, 0.0, 0.32), "azimuth": 120.0, "elevation": -30.0, "distance": 1.9}
+_PROBE = (
+    "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); d = mujoco.MjData(m); "
+    "mujoco.mj_forward(m, d); r = mujoco.Renderer(m, 8, 8); r.update_scene(d); r.render()"
+)
+
+
+def _candidates() -> tuple[str, ...]:
+    user = os.environ.get("MUJOCO_GL", "").lower().strip()
+    return tuple(dict.fromkeys(((user,) if user in GL_BACKENDS else ()) + GL_BACKENDS))
+
+
+def no_gl_notice() -> str:
+    return f"no OpenGL (tried {', '.join(_candidates())}): videos skipped"
+
+
+def _probe(backend: str) -> bool:
+    # mujoco reads MUJOCO_GL once, at import: each backend is tried in a fresh interpreter
+    env = dict(os.environ, MUJOCO_GL=backend)
+    try:
+        r = subprocess.run(
+            [sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=120
+        )
+    except subprocess.TimeoutExpired:
+        return False
+    return r.returncode == 0
+
+
+def _activate(backend: str) -> bool:
+    """Make mujoco.Renderer in this process open `backend` contexts."""
+    if "mujoco" not in sys.modules:  # the documented way: set before mujoco is imported
+        os.environ["MUJOCO_GL"] = backend
+        return True
+    from mujoco.rendering.classic import gl_context
+
+    current = getattr(gl_context, "GLContext", None)
+    if current is not None and current.__module__.startswith(f"mujoco.{backend}"):
+        return True
+    if "OpenGL" in sys.modules and os.environ.get("PYOPENGL_PLATFORM", "") != backend:
+        return False  # PyOpenGL has fixed another platform for this process
+    # mujoco was imported with another MUJOCO_GL: swap the context class Renderer instantiates
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        else:
+            from mujoco.osmesa import GLContext
+    except (ImportError, OSError, AttributeError):
+        return False
+    os.environ["MUJOCO_GL"] = backend
+    gl_context.GLContext = GLContext
+    return True
+
+
+@functools.lru_cache(maxsize=1)
+def gl_available() -> str | None:
+    """The first headless OpenGL backend (MUJOCO_GL if it names one, then egl, osmesa) that can
+    render here, made the one this process renders with; None when none works."""
+    for backend in _candidates():
+        if _probe(backend) and _activate(backend):
+            return backend
+    return None
+
+
+def replay(scene, qpos0: np.ndarray, ctrl: np.ndarray, n_sub: int, stride: int = 1) -> np.ndarray:
+    """One executed step again in C MuJoCo, as CpuEngine runs it: qpos0 [nq], control points
+    ctrl [P, 7] -> qpos [F, nq] at control points 0 (the start), stride, 2 stride, ... and P."""
+    import mujoco
+
+    from symjax.sim.backends import expand_ctrl
+
+    m = scene.m
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    d.qpos[:] = qpos0
+    u = expand_ctrl(np.asarray(ctrl, np.float64), n_sub)
+    n_points = len(ctrl)
+    keep = set(range(stride, n_points + 1, stride)) | {n_points}
+    out = [d.qpos.copy()]
+    for k, uk in enumerate(u):
+        d.ctrl[:] = uk
+        mujoco.mj_step(m, d)
+        if (k + 1) % n_sub == 0 and (k + 1) // n_sub in keep:
+            out.append(d.qpos.copy())
+    return np.stack(out)
+
+
+def _marker(scn, pos, radius: float = 0.02, rgba=(0.1, 0.9, 0.2, 0.5)) -> None:
+    import mujoco
+
+    if scn.ngeom < scn.maxgeom:
+        mujoco.mjv_initGeom(
+            scn.geoms[scn.ngeom],
+            mujoco.mjtGeom.mjGEOM_SPHERE,
+            np.array([radius, 0, 0], np.float64),
+            np.asarray(pos, np.float64),
+            np.eye(3).ravel(),
+            np.asarray(rgba, np.float32),
+        )
+        scn.ngeom += 1
+
+
+def _caption(img: np.ndarray, text: str):
+    from PIL import Image, ImageDraw
+
+    im = Image.fromarray(img)
+    draw = ImageDraw.Draw(im)
+    draw.rectangle((0, 0, im.width, 14), fill=(0, 0, 0))
+    draw.text((4, 2), text, fill=(255, 255, 255))
+    return im
+
+
+def write_video(frames: list, path: Path, fps: float) -> None:
+    """PIL images -> .gif (Pillow) or .mp4 (ffmpeg on PATH, else an error that says so)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".gif":
+        frames[0].save(
+            path, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0
+        )
+        return
+    if path.suffix != ".mp4":
+        raise ValueError(f"video format {path.suffix!r}: choose .gif or .mp4")
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        raise ValueError("no MP4 encoder: ffmpeg is not on PATH (write a .gif instead)")
+    w, h = frames[0].size
+    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"]
+    cmd += ["-s", f"{w}x{h}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)]
+    data = b"".join(np.asarray(f.convert("RGB")).tobytes() for f in frames)
+    subprocess.run(cmd, input=data, check=True)
+
+
+def render_episode(
+    scene,
+    qpos0_per_step: list,
+    ctrl_per_step: list,
+    path: str | Path,
+    *,
+    n_sub: int,
+    fps: float = 10.0,
+    size: tuple[int, int] = (240, 320),
+    stride: int = 2,
+    titles: list[str] | None = None,
+    goal: np.ndarray | None = None,
+) -> Path:
+    """Replay every executed step (qpos0 [nq] and ctrl [P, 7] each, as Episode.start_qpos and
+    Episode.ctrls hold them) and write its frames, every `stride` control points, one caption per
+    step, `goal` [3] as a green sphere, to path (.gif or .mp4). size = (height, width)."""
+    import mujoco
+
+    if gl_available() is None:
+        raise RuntimeError(no_gl_notice())
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = CAMERA["lookat"]
+    cam.azimuth, cam.elevation, cam.distance = (
+        CAMERA["azimuth"],
+        CAMERA["elevation"],
+        CAMERA["distance"],
+    )
+    m = scene.m
+    d = mujoco.MjData(m)
+    frames = []
+    with mujoco.Renderer(m, *size) as renderer:
+        for k, (q0, ctrl) in enumerate(zip(qpos0_per_step, ctrl_per_step, strict=True)):
+            text = titles[k] if titles else f"step {k + 1}/{len(ctrl_per_step)}"
+            for q in replay(scene, q0, ctrl, n_sub, stride):
+                d.qpos[:] = q
+                mujoco.mj_forward(m, d)
+                renderer.update_scene(d, cam)
+                if goal is not None:
+                    _marker(renderer.scene, goal)
+                frames.append(_caption(renderer.render(), text))
+    path = Path(path)
+    write_video(frames, path, fps)
+    return path
+
+
+def render_videos(
+    cfg, agent, objects, tasks, k: int, out_dir: str | Path, seed: int = 0, **video
+) -> list[Path]:
+    """k seeded tests of every task on every object, each replayed into
+    out_dir/videos/<object>_task<task>_<i>.gif. Without OpenGL: prints one notice, returns []."""
+    from symjax.run_tasks import object_symbol, run_task
+    from symjax.sim.objects import resolve_object
+    from symjax.sim.scene import build_scene
+
+    if gl_available() is None:
+        print(no_gl_notice())
+        return []
+    paths = []
+    for obj in objects:
+        name = resolve_object(obj).name
+        z_o = object_symbol(agent.trained, obj, cfg, agent.seed_index)
+        for task in tasks:
+            res = run_task(
+                cfg, task, obj, z_o, agent.library, agent.controller, k, seed, cfg.collect.backend
+            )
+            for i, ep in enumerate(res["episodes"]):
+                tests = res["tests"]
+                h = None if task == 1 else float(tests.target_height[i])
+                scene = build_scene(obj, h)
+                head = f"{name} task {task} #{i}"
+                titles = [
+                    f"{head}  step {s + 1}/{len(ep.executed)}: z_a={za} t={t}"
+                    for s, (za, t) in enumerate(ep.executed)
+                ]
+                starts, ctrls = ep.start_qpos, ep.ctrls
+                if not ctrls:  # nothing executed: one still frame of the start, saying why
+                    xy = None if h is None else tests.target_xy[i]
+                    starts, ctrls = [scene.home_qpos(tests.start[i], xy)], [np.zeros((0, 7))]
+                    titles = [f"{head}  {ep.plan.message}"]
+                path = Path(out_dir) / "videos" / f"{name}_task{task}_{i}.gif"
+                paths.append(
+                    render_episode(
+                        scene,
+                        starts,
+                        ctrls,
+                        path,
+                        n_sub=cfg.sim.n_sub,
+                        titles=titles,
+                        goal=ep.goal,
+                        **video,
+                    )
+                )
+    return paths
