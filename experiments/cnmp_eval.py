@@ -56,6 +56,7 @@ def main(
     backend: str = "auto",
     progress: bool = True,
     n_rows: int = 100,
+    train_dir: str | Path | None = None,
 ) -> dict:
     from symjax.agent import train_agent
     from symjax.models.bottleneck import int_to_bits
@@ -64,7 +65,7 @@ def main(
     from symjax.train.evaluate import symbols
 
     out = Path(out)
-    ds, agent = train_agent(cfg, data, out, progress)
+    ds, agent = train_agent(cfg, data, out, progress, train_dir)
     trained = agent.trained
     test = trained.splits.test[:n_rows]
     zo, za = symbols(trained, ds, test)

@@ -28,7 +28,7 @@ def main(
     progress: bool = True,
 ) -> dict:
     from symjax.agent import build_agent
-    from symjax.run_tasks import object_symbol, run_task
+    from symjax.run_tasks import object_symbol, run_tests
     from symjax.train.loop import train_variant
 
     out = Path(out)
@@ -48,19 +48,10 @@ def main(
         agent = build_agent(c, ds, trained, out / f"s_a{s_a}" / "agent", progress=progress)
         errors, times = {}, []
         for obj in c.plan.task_objects:
-            r = run_task(
-                c,
-                1,
-                obj,
-                object_symbol(trained, obj, c),
-                agent.library,
-                agent.controller,
-                c.plan.tests_per_object,
-                seed=0,
-                backend=backend,
-            )
-            errors[obj] = float(r["errors_cm"].mean())
-            times += [t for ep in r["episodes"] for t in ep.plan_ms]
+            z_o = object_symbol(trained, obj, c)
+            r = run_tests(c, obj, z_o, agent.library, agent.controller, backend, tasks=(1,))
+            errors[obj] = float(r["task1_errors_cm"].mean())  # over runs and tests
+            times += r["plan_ms"]
         res[str(s_a)] = {"task1_error_cm": errors, "plan_time_ms": float(np.median(times))}
     figure = _figure(res, out)
     summary = {"bit_ablation": res, "figures": [figure] if figure else []}

@@ -20,58 +20,34 @@ PAPER_TASK1_CM = {"cube": 4.49, "block_x": 4.78, "block_y": 5.82, "block_z": 5.1
 PAPER_TASK2_PCT = {"cube": 55.0, "block_x": 40.0, "block_y": 45.0, "block_z": 70.0}
 
 
-def _summary(values: list[float]) -> dict:
-    v = np.asarray(values, np.float64)
-    return {
-        "mean": float(v.mean()),
-        "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
-        "runs": [float(x) for x in v],
-    }
-
-
 def main(
-    cfg: Config, data: str | Path, out: str | Path, backend: str = "auto", progress: bool = True
+    cfg: Config,
+    data: str | Path,
+    out: str | Path,
+    backend: str = "auto",
+    progress: bool = True,
+    train_dir: str | Path | None = None,
 ) -> dict:
+    from experiments._stats import summary
     from symjax.agent import train_agent
-    from symjax.run_tasks import object_symbol, run_task
+    from symjax.run_tasks import object_symbol, run_tests
 
     out = Path(out)
-    ds, agent = train_agent(cfg, data, out, progress)
-    trained = agent.trained
-    t1, t2, detail = {}, {}, {}
+    ds, agent = train_agent(cfg, data, out, progress, train_dir)
+    t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
     for obj in cfg.plan.task_objects:
-        z_o = object_symbol(trained, obj, cfg)
-        err, succ, replans = [], [], []
-        for run in range(cfg.plan.runs):
-            r1, r2 = (
-                run_task(
-                    cfg,
-                    task,
-                    obj,
-                    z_o,
-                    agent.library,
-                    agent.controller,
-                    cfg.plan.tests_per_object,
-                    seed=run,
-                    backend=backend,
-                )
-                for task in (1, 2)
-            )
-            err.append(float(r1["errors_cm"].mean()))
-            succ.append(100.0 * float(r2["success"].mean()))
-            replans.append(float(np.mean(np.r_[r1["replans"], r2["replans"]])))
-            if run == 0:
-                detail[obj] = {
-                    "z_o": z_o,
-                    "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
-                    "task1_reached_in_plan": [
-                        bool(e.plan.reached or e.replans) for e in r1["episodes"]
-                    ],
-                    "task2_success": r2["success"].tolist(),
-                }
-        t1[obj] = {"ours": _summary(err)}
-        t2[obj] = {"ours": _summary(succ)}
-        detail[obj]["mean_replans"] = float(np.mean(replans))
+        z_o = object_symbol(agent.trained, obj, cfg)
+        r = run_tests(cfg, obj, z_o, agent.library, agent.controller, backend)
+        t1[obj] = {"ours": summary(r["task1_errors_cm"].mean(axis=1))}
+        t2[obj] = {"ours": summary(100.0 * r["task2_success"].mean(axis=1))}
+        per_test["task1"][obj] = {"ours": r["task1_errors_cm"].round(3).tolist()}
+        per_test["task2"][obj] = {"ours": r["task2_success"].tolist()}
+        detail[obj] = {
+            "z_o": z_o,
+            "task1_reached_in_plan": [bool(e.plan.reached or e.replans) for e in r["episodes"][1]],
+            "mean_replans": float(np.mean(r["replans"])),
+            "plan_ms_median": float(np.median(r["plan_ms"])) if r["plan_ms"] else None,
+        }
     res = {
         "schema_version": 1,
         "preset": cfg.preset,
@@ -80,6 +56,7 @@ def main(
         "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
+        "per_test": per_test,
         "detail": detail,
     }
     (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))

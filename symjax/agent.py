@@ -48,15 +48,29 @@ def build_agent(
     return Agent(trained, library, controller, seed_index)
 
 
-def train_agent(cfg: Config, data: str | Path, out: str | Path, progress: bool = True):
+def train_agent(
+    cfg: Config,
+    data: str | Path,
+    out: str | Path,
+    progress: bool = True,
+    train_dir: str | Path | None = None,
+):
     """Load the dataset, train (or resume) the `ours` network of the first seed into out/ours and
-    its agent into out/agent. -> (dataset, agent)."""
+    its agent into out/agent. -> (dataset, agent).
+
+    train_dir: a `symjax train` output whose `ours/` holds all of cfg.train.seeds (Table I); when
+    given, its seed 0 network is the agent's (loaded, or finished there) instead of a new run."""
     from symjax.data.dataset import load_dataset
     from symjax.train.loop import train_variant
 
     out = Path(out)
     ds = load_dataset(data)
-    trained = train_variant(
-        cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=progress
-    )
+    if train_dir is not None:
+        trained = train_variant(
+            cfg, ds, "ours", Path(train_dir) / "ours", seeds=cfg.train.seeds, progress=progress
+        )
+    else:
+        trained = train_variant(
+            cfg, ds, "ours", out / "ours", seeds=cfg.train.seeds[:1], progress=progress
+        )
     return ds, build_agent(cfg, ds, trained, out / "agent", progress=progress)

@@ -7,27 +7,17 @@ import numpy as np
 from symjax.config import Config
 from symjax.execute import execute
 from symjax.sim.backends import make_engine
-from symjax.sim.depth import depth_images
 from symjax.sim.scene import build_scene
 from symjax.tasks import task1_tests, task2_tests
 
 
 def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
     """z_o of an object from its depth image through the trained object encoder (visual symbol)."""
-    import jax.numpy as jnp
-
+    from symjax.fewshot import visual_logits
     from symjax.models.bottleneck import binarize, bits_to_int
 
-    scene = build_scene(obj)
-    img = depth_images(
-        scene,
-        scene.home_qpos([0.65, 0.0])[None],
-        cfg.sim.camera_height,
-        cfg.sim.depth_size,
-        cfg.sim.camera_fovy,
-    )
-    logits = trained.model(seed_index).object_encoder(jnp.asarray(img))
-    return int(bits_to_int(binarize(logits))[0])
+    logits = visual_logits(trained, cfg, [obj], seed_index)
+    return int(np.asarray(bits_to_int(binarize(logits)))[0])
 
 
 def run_task(
@@ -78,4 +68,39 @@ def run_task(
         out["errors_cm"] = 100 * np.linalg.norm(final - tests.goal, axis=1)
     else:
         out["success"] = stacked(final, tests, rest_z)
+    return out
+
+
+def run_tests(
+    cfg: Config, obj: str, z_o: int, library, controller, backend: str = "auto", tasks=(1, 2)
+) -> dict:
+    """Every run (seed 0..runs-1) of `cfg.plan.tests_per_object` tests of each task on `obj`.
+
+    -> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool, "replans": [f],
+    "plan_ms": [f], "episodes": {task: episodes of run 0}} (task keys only for `tasks`)."""
+    out: dict = {"replans": [], "plan_ms": [], "episodes": {}}
+    for run in range(cfg.plan.runs):
+        for task in tasks:
+            r = run_task(
+                cfg,
+                task,
+                obj,
+                z_o,
+                library,
+                controller,
+                cfg.plan.tests_per_object,
+                seed=run,
+                backend=backend,
+            )
+            if task == 1:
+                out.setdefault("task1_errors_cm", []).append(r["errors_cm"])
+            else:
+                out.setdefault("task2_success", []).append(r["success"])
+            out["replans"] += r["replans"].tolist()
+            out["plan_ms"] += [t for ep in r["episodes"] for t in ep.plan_ms]
+            if run == 0:
+                out["episodes"][task] = r["episodes"]
+    for key in ("task1_errors_cm", "task2_success"):
+        if key in out:
+            out[key] = np.stack(out[key])
     return out

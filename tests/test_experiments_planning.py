@@ -1,21 +1,11 @@
 """Table II and CNMP experiments and `symjax plan`, end to end on the debug preset (cpu backend)."""
 
-import dataclasses
-
 import pytest
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory, debug_cfg):
-    from symjax.data.collect import collect
-
-    cfg = dataclasses.replace(
-        debug_cfg,
-        collect=dataclasses.replace(debug_cfg.collect, backend="cpu"),
-        plan=dataclasses.replace(debug_cfg.plan, support_threshold=1),
-    )
-    root = tmp_path_factory.mktemp("plan")
-    collect(cfg, root / "ds", progress=False)
+def setup(debug_run):
+    cfg, root, _, _ = debug_run
     return cfg, root
 
 

@@ -1,0 +1,153 @@
+"""Table III and the visual-vs-effect figure: novel objects categorised from three demonstrations by
+effect matching (ours) or by the object encoder on their depth image (visual), then Task 1 / Task 2
+with the assigned symbol, the same library and the same CNMP (no retraining).
+
+Run: python -m experiments.table3_fewshot --preset quick --data data/quick --out runs/quick/plan
+Paper (ours, Task 1 cm / Task 2 %): wide_block 4.83 / 44.3, torus 4.45 / 56.3, u_block 4.76 / 45.0,
+t_block 5.87 / 31.3, cylinder 5.02 / 43.0; effect matching assigns torus -> cube and
+t_block -> block_x, the encoder torus -> ball and t_block -> block_y.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from symjax.config import Config
+
+PAPER_TASK1_CM = {
+    "wide_block": {"ours": 4.83, "diffusion_policy": 5.28},
+    "torus": {"ours": 4.45, "diffusion_policy": 5.57},
+    "u_block": {"ours": 4.76, "diffusion_policy": 6.32},
+    "t_block": {"ours": 5.87, "diffusion_policy": 6.84},
+    "cylinder": {"ours": 5.02, "diffusion_policy": 6.96},
+}
+PAPER_TASK2_PCT = {
+    "wide_block": {"ours": 44.33, "diffusion_policy": 38.67},
+    "torus": {"ours": 56.33, "diffusion_policy": 53.67},
+    "u_block": {"ours": 45.0, "diffusion_policy": 27.0},
+    "t_block": {"ours": 31.33, "diffusion_policy": 16.0},
+    "cylinder": {"ours": 43.0, "diffusion_policy": 41.67},
+}
+PAPER_FEWSHOT = {
+    "torus": {"nearest_seen_by_effect": "cube", "nearest_seen_by_visual": "ball"},
+    "t_block": {"nearest_seen_by_effect": "block_x", "nearest_seen_by_visual": "block_y"},
+}
+
+
+def main(
+    cfg: Config,
+    data: str | Path,
+    out: str | Path,
+    backend: str = "auto",
+    progress: bool = True,
+    train_dir: str | Path | None = None,
+    objects=None,
+) -> dict:
+    from experiments._stats import mcnemar_pvalue, paired_t_pvalue, summary
+    from symjax.agent import train_agent
+    from symjax.fewshot import categorise
+    from symjax.run_tasks import run_tests
+    from symjax.sim.objects import resolve_object
+
+    out = Path(out)
+    objects = list(objects or cfg.plan.novel_objects)
+    names = [resolve_object(o).name for o in objects]  # unknown objects fail before training
+    ds, agent = train_agent(cfg, data, out, progress, train_dir)
+    fewshot, t1, t2, pvals = {}, {}, {}, {"task1": {}, "task2": {}}
+    per_test = {"task1": {}, "task2": {}}
+    for obj, name in zip(objects, names, strict=True):
+        cat = categorise(cfg, agent.trained, ds, obj, cfg.plan.fewshot_demos, backend=backend)
+        fewshot[name] = cat
+        runs = {}
+        for method, z_o in (("ours", cat["effect_symbol"]), ("visual", cat["visual_symbol"])):
+            same = method == "visual" and z_o == cat["effect_symbol"]
+            # the same symbol on the same seeded tests plans and executes identically
+            runs[method] = (
+                runs["ours"]
+                if same
+                else run_tests(cfg, obj, z_o, agent.library, agent.controller, backend)
+            )
+        t1[name] = {m: summary(r["task1_errors_cm"].mean(axis=1)) for m, r in runs.items()}
+        t2[name] = {m: summary(100.0 * r["task2_success"].mean(axis=1)) for m, r in runs.items()}
+        per_test["task1"][name] = {
+            m: r["task1_errors_cm"].round(3).tolist() for m, r in runs.items()
+        }
+        per_test["task2"][name] = {m: r["task2_success"].tolist() for m, r in runs.items()}
+        pvals["task1"][name] = paired_t_pvalue(
+            runs["ours"]["task1_errors_cm"].ravel(), runs["visual"]["task1_errors_cm"].ravel()
+        )
+        pvals["task2"][name] = mcnemar_pvalue(
+            runs["ours"]["task2_success"].ravel(), runs["visual"]["task2_success"].ravel()
+        )
+    figure = _figure(t1, t2, out / "figures")
+    res = {
+        "schema_version": 1,
+        "preset": cfg.preset,
+        "fewshot": fewshot,
+        "task1_error_cm": t1,
+        "task2_success_pct": t2,
+        "visual_vs_effect_pvalues": pvals,
+        "per_test": per_test,
+        "paper": {
+            "task1_error_cm": PAPER_TASK1_CM,
+            "task2_success_pct": PAPER_TASK2_PCT,
+            "fewshot": PAPER_FEWSHOT,
+        },
+        "tests_per_object": cfg.plan.tests_per_object,
+        "runs": cfg.plan.runs,
+        "figures": [figure] if figure else [],
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "fewshot_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    return res
+
+
+def _figure(t1: dict, t2: dict, out: Path) -> str | None:
+    """Effect matching vs visual encoding per novel object: Task 1 error and Task 2 success."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    objs = list(t1)
+    if not objs:
+        return None
+    x = np.arange(len(objs))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    for ax, table, label in (
+        (axes[0], t1, "Task 1 error (cm)"),
+        (axes[1], t2, "Task 2 success (%)"),
+    ):
+        for k, (m, lab) in enumerate((("ours", "effect matching"), ("visual", "visual encoder"))):
+            ax.bar(
+                x + 0.4 * k,
+                [table[o][m]["mean"] for o in objs],
+                0.4,
+                yerr=[table[o][m]["std"] for o in objs],
+                label=lab,
+            )
+        ax.set_xticks(x + 0.2, objs, rotation=20)
+        ax.set_ylabel(label)
+    axes[0].legend()
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "visual_vs_effect.png", dpi=110)
+    plt.close(fig)
+    return "visual_vs_effect.png"
+
+
+if __name__ == "__main__":
+    from experiments._cli import experiment_args
+
+    cfg, a = experiment_args(__doc__)
+    r = main(cfg, a.data, a.out, a.backend)
+    for obj, f in r["fewshot"].items():
+        print(
+            f"{obj:<11} effect z_o={f['effect_symbol']} ({f['nearest_seen_by_effect']})  "
+            f"visual z_o={f['visual_symbol']} ({f['nearest_seen_by_visual']})  "
+            f"task1 {r['task1_error_cm'][obj]['ours']['mean']:.2f} cm  "
+            f"task2 {r['task2_success_pct'][obj]['ours']['mean']:.0f} %"
+        )
