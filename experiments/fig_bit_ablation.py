@@ -26,7 +26,9 @@ def main(
     backend: str = "auto",
     bits=BITS,
     progress: bool = True,
+    reuse: dict | None = None,
 ) -> dict:
+    """reuse: {s_a: Agent} already trained with this config except s_a (e.g. the main agent)."""
     from symjax.agent import build_agent
     from symjax.run_tasks import object_symbol, run_tests
     from symjax.train.loop import train_variant
@@ -42,10 +44,19 @@ def main(
                 c.train, stage1_action_bits=min(c.train.stage1_action_bits, s_a)
             ),
         )
-        trained = train_variant(
-            c, ds, "ours", out / f"s_a{s_a}" / "ours", seeds=c.train.seeds[:1], progress=progress
-        )
-        agent = build_agent(c, ds, trained, out / f"s_a{s_a}" / "agent", progress=progress)
+        if reuse and s_a in reuse:
+            agent = reuse[s_a]
+        else:
+            trained = train_variant(
+                c,
+                ds,
+                "ours",
+                out / f"s_a{s_a}" / "ours",
+                seeds=c.train.seeds[:1],
+                progress=progress,
+            )
+            agent = build_agent(c, ds, trained, out / f"s_a{s_a}" / "agent", progress=progress)
+        trained = agent.trained
         errors, times = {}, []
         for obj in c.plan.task_objects:
             z_o = object_symbol(trained, obj, c)

@@ -17,7 +17,9 @@ import numpy as np
 from symjax.config import Config
 
 PAPER_TASK1_CM = {"cube": 4.49, "block_x": 4.78, "block_y": 5.82, "block_z": 5.17}
-PAPER_TASK2_PCT = {"cube": 55.0, "block_x": 40.0, "block_y": 45.0, "block_z": 70.0}
+PAPER_TASK2_PCT = {"cube": 55.33, "block_x": 39.67, "block_y": 45.0, "block_z": 69.67}
+PAPER_DP_TASK1_CM = {"cube": 5.09, "block_x": 6.50, "block_y": 7.99, "block_z": 7.05}
+PAPER_DP_TASK2_PCT = {"cube": 37.67, "block_x": 17.33, "block_y": 19.67, "block_z": 18.33}
 
 
 def main(
@@ -35,6 +37,7 @@ def main(
     out = Path(out)
     ds, agent = train_agent(cfg, data, out, progress, train_dir)
     t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
+    plan_ms, expansions = [], []
     for obj in cfg.plan.task_objects:
         z_o = object_symbol(agent.trained, obj, cfg)
         r = run_tests(cfg, obj, z_o, agent.library, agent.controller, backend)
@@ -42,6 +45,8 @@ def main(
         t2[obj] = {"ours": summary(100.0 * r["task2_success"].mean(axis=1))}
         per_test["task1"][obj] = {"ours": r["task1_errors_cm"].round(3).tolist()}
         per_test["task2"][obj] = {"ours": r["task2_success"].tolist()}
+        plan_ms += r["plan_ms"]
+        expansions += [e.plan.expansions for eps in r["episodes"].values() for e in eps]
         detail[obj] = {
             "z_o": z_o,
             "task1_reached_in_plan": [bool(e.plan.reached or e.replans) for e in r["episodes"][1]],
@@ -53,11 +58,24 @@ def main(
         "preset": cfg.preset,
         "task1_error_cm": t1,
         "task2_success_pct": t2,
-        "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
+        "paper": {
+            "task1_error_cm": PAPER_TASK1_CM,
+            "task2_success_pct": PAPER_TASK2_PCT,
+            "diffusion_policy": {
+                "task1_error_cm": PAPER_DP_TASK1_CM,
+                "task2_success_pct": PAPER_DP_TASK2_PCT,
+            },
+        },
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
         "per_test": per_test,
         "detail": detail,
+        "planner": {
+            "median_ms": float(np.median(plan_ms)),
+            "p95_ms": float(np.percentile(plan_ms, 95)),
+            "expansions_median": float(np.median(expansions)),
+            "total_s": float(np.sum(plan_ms) / 1000),
+        },
     }
     (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res

@@ -1,0 +1,88 @@
+"""Check a `symjax reproduce` results.json against DESIGN.md's schema: keys, types, value ranges.
+
+Run: python -m experiments.check_results results/quick/results.json   (exit 1 listing problems)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+REQUIRED = ("schema_version", "preset", "backend", "device", "timing_s")
+FULL_RUN = (
+    "effect_error_cm",
+    "effect_error_pvalues",
+    "task1_error_cm",
+    "task2_success_pct",
+    "bit_ablation",
+    "fewshot",
+    "planner",
+)
+
+
+def _summary_problems(where: str, d, lo: float, hi: float) -> list[str]:
+    if not isinstance(d, dict) or not {"mean", "std", "runs"} <= set(d):
+        return [f"{where}: expected {{mean, std, runs}}, got {d!r}"]
+    vals = [d["mean"], d["std"], *d["runs"]]
+    if not all(isinstance(v, int | float) and math.isfinite(v) for v in vals):
+        return [f"{where}: non-finite values {vals}"]
+    bad = [v for v in [d["mean"], *d["runs"]] if not lo <= v <= hi]
+    out = [f"{where}: {bad} outside [{lo}, {hi}]"] if bad else []
+    return out + ([f"{where}: negative std"] if d["std"] < 0 else [])
+
+
+def problems(res: dict, full: bool = True) -> list[str]:
+    """Every way `res` breaks the schema (empty when it is fine). full: all stages ran."""
+    out = [f"missing key {k!r}" for k in REQUIRED + (FULL_RUN if full else ()) if k not in res]
+    if res.get("schema_version") != 1:
+        out.append(f"schema_version {res.get('schema_version')!r} != 1")
+    for v, d in res.get("effect_error_cm", {}).items():
+        out += _summary_problems(f"effect_error_cm.{v}", d, 0.0, 100.0)
+    for v, p in res.get("effect_error_pvalues", {}).items():
+        if not 0 <= p <= 1:
+            out.append(f"effect_error_pvalues.{v} = {p} is no probability")
+    for key, hi in (("task1_error_cm", 500.0), ("task2_success_pct", 100.0)):
+        for obj, methods in res.get(key, {}).items():
+            for m, d in methods.items():
+                if m not in ("ours", "diffusion_policy", "visual"):
+                    out.append(f"{key}.{obj}: unknown method {m!r}")
+                out += _summary_problems(f"{key}.{obj}.{m}", d, 0.0, hi)
+    for task, objs in res.get("task_pvalues", {}).items():
+        out += [f"task_pvalues.{task}.{o} = {p}" for o, p in objs.items() if not 0 <= p <= 1]
+    for s, d in res.get("bit_ablation", {}).items():
+        if not s.isdigit() or not d.get("plan_time_ms", -1) >= 0:
+            out.append(f"bit_ablation.{s}: bad entry {d}")
+        out += [
+            f"bit_ablation.{s}.{o} = {e}"
+            for o, e in d.get("task1_error_cm", {}).items()
+            if not 0 <= e <= 500
+        ]
+    for obj, f in res.get("fewshot", {}).items():
+        keys = (
+            "effect_symbol",
+            "visual_symbol",
+            "nearest_seen_by_effect",
+            "nearest_seen_by_visual",
+        )
+        out += [f"fewshot.{obj}: missing {k}" for k in keys if k not in f]
+    p = res.get("planner", {})
+    if p and not 0 < p.get("median_ms", -1) <= p.get("p95_ms", -1):
+        out.append(f"planner: median/p95 inconsistent {p}")
+    t = res.get("timing_s", {})
+    out += [f"timing_s.{k} = {v}" for k, v in t.items() if not (math.isfinite(v) and v >= 0)]
+    return out
+
+
+def main(path: str | Path, full: bool = True) -> list[str]:
+    res = json.loads(Path(path).read_text())
+    return problems(res, full)
+
+
+if __name__ == "__main__":
+    found = main(sys.argv[1])
+    for line in found:
+        print(f"results check: {line}", file=sys.stderr)
+    print(f"{sys.argv[1]}: {'ok' if not found else f'{len(found)} problem(s)'}")
+    sys.exit(1 if found else 0)

@@ -1,0 +1,208 @@
+"""`symjax reproduce`: every stage of the paper in order, each resumable, then results.json,
+report.md, figures/ and config.json.
+
+Stages and where they write (under --out):
+  collect  data/                    the exploration dataset (resumes shard by shard)
+  train    train/                   Table I: variants x seeds (resumes from checkpoints)
+  cnmp     plan/agent, plan/cnmp_results.json   library + CNMP of seed 0 of `ours`
+  tasks    plan/results.json        Table II, ours (Task 1 and Task 2 on the seen objects)
+  fewshot  plan/fewshot_results.json   Table III, effect matching vs visual symbols
+  baseline baseline/results.json    Diffusion Policy on the seen and novel objects
+  ablation ablation/results.json    action bits s_a in {4, 5, 6}
+  videos   videos/*.gif             a few planned executions (skipped without OpenGL)
+A finished stage is recorded in stages.json with its wall time and is not run again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+from symjax.config import Config
+
+STAGES = ("collect", "train", "cnmp", "tasks", "fewshot", "baseline", "ablation", "videos")
+
+
+class StageError(RuntimeError):
+    """A stage that cannot run (e.g. an earlier stage's output is missing)."""
+
+
+def _write_json(path: Path, obj) -> None:
+    """Atomic: a half-written file never replaces a good one."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _check_config(cfg: Config, out: Path) -> None:
+    """Refuse to resume into a directory made with a different config."""
+    path = out / "config.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        new = cfg.to_dict()
+        for key in ("collect", "sim", "model", "train"):
+            if old.get(key) != new.get(key):
+                raise StageError(
+                    f"{out} holds a run with a different `{key}` config; use another --out "
+                    "or the same preset and overrides"
+                )
+    _write_json(path, cfg.to_dict())
+
+
+class Runner:
+    """Runs the stages of one reproduction in order, skipping those recorded as done."""
+
+    def __init__(self, cfg: Config, out: Path, backend: str, progress: bool):
+        self.cfg, self.out, self.backend, self.progress = cfg, out, backend, progress
+        self.state_path = out / "stages.json"
+        self.state = json.loads(self.state_path.read_text()) if self.state_path.exists() else {}
+        self._agent = None
+
+    @property
+    def data(self) -> Path:
+        return self.out / "data"
+
+    def agent(self):
+        if self._agent is None:
+            from symjax.agent import train_agent
+
+            _, self._agent = train_agent(
+                self.cfg, self.data, self.out / "plan", self.progress, self.out / "train"
+            )
+        return self._agent
+
+    def run(self, stages) -> None:
+        for name in stages:
+            if self.state.get(name, {}).get("done"):
+                print(f"[reproduce] {name}: done earlier ({self.state[name]['seconds']:.0f} s)")
+                continue
+            print(f"[reproduce] {name} ...", flush=True)
+            t0 = time.perf_counter()
+            extra = getattr(self, f"stage_{name}")() or {}
+            self.state[name] = {"done": True, "seconds": time.perf_counter() - t0, **extra}
+            _write_json(self.state_path, self.state)
+            print(f"[reproduce] {name}: {self.state[name]['seconds']:.0f} s", flush=True)
+
+    def stage_collect(self):
+        from symjax.data.collect import collect
+
+        collect(self.cfg, self.data, progress=self.progress)
+
+    def stage_train(self):
+        from experiments.table1_effect_error import main
+
+        main(self.cfg, self.data, self.out / "train", progress=self.progress)
+
+    def stage_cnmp(self):
+        from experiments.cnmp_eval import main
+
+        main(
+            self.cfg,
+            self.data,
+            self.out / "plan",
+            self.backend,
+            self.progress,
+            train_dir=self.out / "train",
+        )
+
+    def stage_tasks(self):
+        from experiments.table2_planning import main
+
+        t0 = time.perf_counter()
+        res = main(
+            self.cfg,
+            self.data,
+            self.out / "plan",
+            self.backend,
+            self.progress,
+            train_dir=self.out / "train",
+        )
+        return {"plan_s": res["planner"]["total_s"], "tasks_s": time.perf_counter() - t0}
+
+    def stage_fewshot(self):
+        from experiments.table3_fewshot import main
+
+        main(
+            self.cfg,
+            self.data,
+            self.out / "plan",
+            self.backend,
+            self.progress,
+            train_dir=self.out / "train",
+        )
+
+    def stage_baseline(self):
+        from experiments.baseline_dp import main
+
+        main(
+            self.cfg,
+            self.data,
+            self.out / "baseline",
+            objects=list(self.cfg.plan.novel_objects),
+            backend=self.backend,
+            progress=self.progress,
+        )
+
+    def stage_ablation(self):
+        from experiments.fig_bit_ablation import main
+
+        main(
+            self.cfg,
+            self.data,
+            self.out / "ablation",
+            self.backend,
+            progress=self.progress,
+            reuse={self.cfg.model.s_a: self.agent()},
+        )
+
+    def stage_videos(self):
+        from symjax.render import render_videos
+
+        objs = self.cfg.plan.task_objects[:1]
+        paths = render_videos(self.cfg, self.agent(), objs, (1, 2), 1, self.out)
+        return {"videos": [str(Path(p).relative_to(self.out)) for p in paths]}
+
+
+def reproduce(
+    cfg: Config,
+    out: str | Path,
+    backend: str = "auto",
+    stages=None,
+    progress: bool = True,
+) -> dict:
+    """Run `stages` (default: all, in order) into out/, then assemble results.json and
+    report.md from every finished stage. -> the assembled results."""
+    from experiments.report import assemble
+    from symjax.sim.backends import resolve_backend
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    stages = list(stages or STAGES)
+    unknown = [s for s in stages if s not in STAGES]
+    if unknown:
+        raise StageError(f"unknown stage(s) {unknown}: choose from {', '.join(STAGES)}")
+    backend = resolve_backend(backend)
+    cfg = dataclasses.replace(cfg, collect=dataclasses.replace(cfg.collect, backend=backend))
+    _check_config(cfg, out)
+    t0 = time.perf_counter()
+    Runner(cfg, out, backend, progress).run([s for s in STAGES if s in stages])
+    results = assemble(cfg, out)
+    print(f"[reproduce] report: {out / 'report.md'} ({time.perf_counter() - t0:.0f} s this call)")
+    return results
+
+
+def copy_figures(out: Path) -> list[str]:
+    """Every stage's PNGs into out/figures/ (prefixed by the stage when two share a name)."""
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    names = []
+    for sub in ("train", "plan", "baseline", "ablation"):
+        for png in sorted((out / sub).rglob("*.png")):
+            name = png.name if png.name not in names else f"{sub}_{png.name}"
+            shutil.copyfile(png, figs / name)
+            names.append(name)
+    return names

@@ -1,0 +1,82 @@
+"""`symjax reproduce`: stage bookkeeping and resumption, config refusal, the results checker and
+the report (the full debug run is CI's separate step, see .ci/run)."""
+
+import dataclasses
+import json
+
+import pytest
+
+
+def test_stages_resume_and_refuse_other_configs(debug_cfg, tmp_path, capsys):
+    from symjax.reproduce import StageError, reproduce
+
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
+    )
+    res = reproduce(cfg, tmp_path, "cpu", stages=["collect"], progress=False)
+    state = json.loads((tmp_path / "stages.json").read_text())
+    assert state["collect"]["done"] and state["collect"]["seconds"] > 0
+    assert res["timing_s"]["collect"] == pytest.approx(state["collect"]["seconds"])
+    assert (tmp_path / "data" / "manifest.json").exists() and (tmp_path / "report.md").exists()
+    capsys.readouterr()
+    reproduce(cfg, tmp_path, "cpu", stages=["collect"], progress=False)
+    assert "collect: done earlier" in capsys.readouterr().out
+    other = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, lr=0.5))
+    with pytest.raises(StageError, match="different `train` config"):
+        reproduce(other, tmp_path, "cpu", stages=["collect"], progress=False)
+    with pytest.raises(StageError, match="unknown stage"):
+        reproduce(cfg, tmp_path, "cpu", stages=["colect"], progress=False)
+
+
+def _results():
+    s = {"mean": 4.0, "std": 0.5, "runs": [3.5, 4.5]}
+    return {
+        "schema_version": 1,
+        "preset": "debug",
+        "backend": "cpu",
+        "device": "cpu",
+        "effect_error_cm": {"ours": s, "single_stage": s},
+        "effect_error_pvalues": {"single_stage": 0.3},
+        "task1_error_cm": {
+            "cube": {"ours": s, "diffusion_policy": s},
+            "torus": {"ours": s, "visual": s},
+        },
+        "task2_success_pct": {"cube": {"ours": {"mean": 50.0, "std": 0.0, "runs": [50.0]}}},
+        "task_pvalues": {"task1": {"cube": 0.01}},
+        "bit_ablation": {"5": {"task1_error_cm": {"cube": 4.0}, "plan_time_ms": 3.0}},
+        "fewshot": {
+            "torus": {
+                "effect_symbol": 1,
+                "visual_symbol": 2,
+                "nearest_seen_by_effect": "cube",
+                "nearest_seen_by_visual": "ball",
+            }
+        },
+        "planner": {"median_ms": 2.0, "p95_ms": 9.0, "expansions_median": 12.0},
+        "timing_s": {"collect": 3.0, "total": 3.0},
+    }
+
+
+def test_results_checker_accepts_the_schema_and_names_each_problem():
+    from experiments.check_results import problems
+
+    good = _results()
+    assert problems(good) == []
+    bad = _results()
+    del bad["fewshot"]
+    bad["task2_success_pct"]["cube"]["ours"]["mean"] = 140.0
+    bad["effect_error_pvalues"]["single_stage"] = 1.5
+    bad["planner"]["p95_ms"] = 1.0
+    bad["task1_error_cm"]["cube"]["dp"] = bad["task1_error_cm"]["cube"].pop("diffusion_policy")
+    found = "\n".join(problems(bad))
+    for needle in ("'fewshot'", "140.0", "single_stage = 1.5", "planner", "unknown method 'dp'"):
+        assert needle in found
+
+
+def test_report_shows_paper_numbers_beside_ours():
+    from experiments.report import render_report
+
+    md = render_report(_results(), None, None, {"fewshot": {"torus": {}}})
+    assert "| ours | 1.70 ± 0.036 | 4.00 ± 0.50 (n=2) |" in md
+    assert "5.09 / 4.49" in md and "| cube |" in md  # Table II, paper DP / ours
+    assert "torus" in md and "cube / ball" in md  # few-shot vs the paper's assignment
