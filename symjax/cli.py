@@ -143,6 +143,11 @@ def cmd_bench(args, cfg: Config) -> None:
         batches=args.batches,
         backends=args.backends,
         dataset=not args.sweep_only,
+        agent=args.agent,
+        data=args.data,
+        naive_tests=args.naive_tests,
+        results=args.results,
+        progress=not args.quiet,
     )
     print(res["markdown"])
 
@@ -208,11 +213,15 @@ def build_parser() -> argparse.ArgumentParser:
         "bench", help="measure speed on this machine -> results/bench/<machine>.json"
     )
     common(b, "results/bench")
-    b.add_argument("what", choices=["collect", "all"])
+    b.add_argument("what", choices=["collect", "train", "plan", "all"])
     b.add_argument("--machine", default=None, help="name for the JSON file (default: derived)")
     b.add_argument("--batches", type=int, nargs="+", default=None)
     b.add_argument("--backends", nargs="+", default=None, choices=["cpu", "mjx"])
     b.add_argument("--sweep-only", action="store_true", help="skip timing the preset's dataset")
+    b.add_argument("--agent", default=None, help="plan: dir with library.npz (default: trained)")
+    b.add_argument("--data", default=None, help="plan: dataset to train a missing agent on")
+    b.add_argument("--naive-tests", type=int, default=10, help="plan: tests for the naive A*")
+    b.add_argument("--results", default=None, help="all: a results.json whose timing_s to add")
     b.set_defaults(func=cmd_bench)
     return p
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import dataclasses
 import heapq
 import itertools
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -22,16 +22,28 @@ from symjax.planning.domain import (
     transitions,
 )
 
-__all__ = ["PlanParams", "PlanResult", "brute_force", "execute_prediction", "plan"]
+__all__ = [
+    "PlanParams",
+    "PlanResult",
+    "Successors",
+    "brute_force",
+    "execute_prediction",
+    "plan",
+    "search",
+]
 
 _BEAM = 32  # nodes per depth of the closest-end search run when the goal is not reached
 _SLACK = 1e-9  # round-off allowed when counting the steps still needed, never in the goal test
 
 
-@dataclasses.dataclass(frozen=True)
-class _Batch:
-    """Successors of one expanded node (all at `depth`), sorted by (f, h): pos [n, 3], g, h,
-    dist, m [n] (row of the transitions table)."""
+Successors = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""p [3] -> (effects [M, 3], cost [M]) of the transitions rows at p: what a search expands with
+instead of the table (e.g. a model called at every node, `symjax.planning.naive`)."""
+
+
+class _Batch(NamedTuple):
+    """Successors of one expanded node (all at `depth`), sorted by (f, h): pos [3, n], g, h, dist,
+    m [n] (row of the transitions table) and their grid cells (`_Grid.cells`)."""
 
     parent: int
     depth: int
@@ -40,6 +52,29 @@ class _Batch:
     h: np.ndarray
     dist: np.ndarray
     m: np.ndarray
+    cells: np.ndarray
+
+
+class _Grid:
+    """Closed-set cells round(p / grid) of points inside the bounds. Each cell is packed into one
+    key, an integer held exactly in a float64, that sorts as the (x, y, z) cell does; when the
+    bounds span too many cells for that (a very fine grid) the int64 cells themselves are used."""
+
+    def __init__(self, params: PlanParams):
+        self.grid = params.grid
+        self.lo = np.round(params.low / params.grid)[:, None]
+        n = np.round(params.high / params.grid) - self.lo[:, 0] + 1
+        self.packed = float(np.prod(n)) < 2.0**52
+        self.mult = np.array([n[1] * n[2], n[2], 1.0])
+
+    def cells(self, pos: np.ndarray) -> np.ndarray:
+        """pos [3, n] -> packed keys [n] float64, or cells [3, n] int64 when not packed."""
+        cells = np.round(pos / self.grid)
+        return self.mult @ (cells - self.lo) if self.packed else cells.astype(np.int64)
+
+    def key(self, cells: np.ndarray, i: int):
+        """The closed-set key of member i of what `cells` returned."""
+        return float(cells[i]) if self.packed else tuple(cells[:, i].tolist())
 
 
 def plan(
@@ -76,19 +111,53 @@ def plan(
     """
     tr = transitions(library, allowed, params)
     p0, goal = check_start_goal(start, goal, params)
+    return search(tr, p0, goal, params)
+
+
+def search(
+    tr: Transitions,
+    p0: np.ndarray,
+    goal: np.ndarray,
+    params: PlanParams,
+    successors: Successors | None = None,
+) -> PlanResult:
+    """The A* of `plan` from p0 [3] to goal [3] (both checked) over the rows of `tr`. The effects
+    and costs of an expansion are tr's own, or what `successors` returns at the node (tr then only
+    names the rows and bounds the step length for the heuristic)."""
     d0 = float(np.linalg.norm(p0 - goal))
     if d0 <= params.epsilon:
         msg = "start already within epsilon of the goal: empty plan"
         return PlanResult([], p0[None], True, d0, 0.0, 0, msg)
 
-    max_step = tr.max_step
+    eps, action_cost, d_max, max_step = (
+        params.epsilon,
+        params.action_cost,
+        params.d_max,
+        tr.max_step,
+    )
+    low, high, goal_c = params.low[:, None], params.high[:, None], goal[:, None]
+    eff = np.ascontiguousarray(tr.effects.T)  # [3, M]: one add per dimension
+    table = (eff, tr.cost, eff.min(axis=1).tolist(), eff.max(axis=1).tolist())
+    all_rows = np.arange(len(tr.cost))
+    low_l, high_l = params.low.tolist(), params.high.tolist()
+    grid = _Grid(params)
     node_parent: list[int] = []  # expanded nodes: parent node and the transitions row into them
     node_m: list[int] = []
-    h0 = float(_heuristic(np.array([d0]), params.epsilon, params.action_cost, max_step)[0][0])
-    batches = [_Batch(-1, 0, p0[None], np.zeros(1), np.array([h0]), np.array([d0]), np.array([-1]))]
+    h0 = float(_heuristic(np.array([d0]), eps, action_cost, max_step)[0][0])
+    root = _Batch(
+        -1,
+        0,
+        p0[:, None],
+        np.zeros(1),
+        np.array([h0]),
+        np.array([d0]),
+        np.array([-1]),
+        grid.cells(p0[:, None]),
+    )
+    batches = [root]
     heap: list[tuple[float, float, int, int, int]] = [(h0, h0, 0, 0, 0)]
     tie = itertools.count(1)
-    closed: dict[tuple[int, ...], int] = {}
+    closed: dict = {}
     best = (d0, 0, -1, -1)  # closest generated node: distance, depth, parent node, row
     expansions, generated, budget_spent = 0, 0, False
 
@@ -98,18 +167,17 @@ def plan(
         if i + 1 < len(batch.g):  # the batch is sorted: its next member enters the open list now
             f_next = batch.g[i + 1] + batch.h[i + 1]
             heapq.heappush(heap, (f_next, batch.h[i + 1], next(tie), b, i + 1))
-        if batch.dist[i] <= params.epsilon:
+        if batch.dist[i] <= eps:
             steps, positions = _path(tr, node_parent, node_m, p0, batch.parent, batch.m[i])
             msg = reached(len(steps), float(batch.dist[i]), expansions)
             return PlanResult(
                 steps, positions, True, float(batch.dist[i]), float(batch.g[i]), expansions, msg
             )
         d = batch.depth
-        if d >= params.d_max:
+        if d >= d_max:
             continue
-        p = batch.pos[i]
-        cell = tuple(np.round(p / params.grid).astype(np.int64).tolist())
-        if closed.get(cell, params.d_max + 1) <= d:
+        cell = grid.key(batch.cells, i)
+        if closed.get(cell, d_max + 1) <= d:
             continue
         if expansions >= params.max_expansions:
             budget_spent = True
@@ -120,24 +188,52 @@ def plan(
         node = len(node_m) - 1
         expansions += 1
 
-        succ = p + tr.effects  # [M, 3]
-        ok = in_bounds(succ, params)
-        if not ok.any():
-            continue
-        m = np.flatnonzero(ok)
-        succ, g = succ[m], batch.g[i] + tr.cost[m]
-        dist = np.linalg.norm(succ - goal, axis=1)
+        p = batch.pos[:, i]
+        if successors is None:
+            eff, cost, e_lo, e_hi = table
+        else:
+            e, cost = successors(p)
+            eff = e.T
+            e_lo, e_hi = eff.min(axis=1).tolist(), eff.max(axis=1).tolist()
+        succ = p[:, None] + eff  # [3, M]
+        # rounding is monotone: if the extreme moves stay inside, every move does
+        pl = p.tolist()
+        if all(a + e >= b for a, e, b in zip(pl, e_lo, low_l, strict=True)) and all(
+            a + e <= b for a, e, b in zip(pl, e_hi, high_l, strict=True)
+        ):
+            m, g = all_rows, batch.g[i] + cost
+        else:
+            ok = (succ >= low) & (succ <= high)
+            m = np.flatnonzero(ok[0] & ok[1] & ok[2])
+            if len(m) == 0:
+                continue
+            succ, g = succ[:, m], batch.g[i] + cost[m]
+        diff = succ - goal_c  # the Euclidean norm summed as np.linalg.norm does, x + y then + z
+        dist = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
         generated += len(m)
         k = int(np.argmin(dist))
         if (dist[k], d + 1) < best[:2]:
             best = (float(dist[k]), d + 1, node, int(m[k]))
-        h, need = _heuristic(dist, params.epsilon, params.action_cost, max_step)
-        keep = np.flatnonzero(need <= params.d_max - d - 1)
+        # keep n(p) <= steps left, i.e. gap = 0 or ceil(gap / L - slack) <= left; h of those only
+        gap, left = np.maximum(0.0, dist - eps), d_max - d - 1
+        if left == 0:
+            keep = np.flatnonzero(gap <= 0)
+        elif max_step > 0:
+            keep = np.flatnonzero(gap / max_step - _SLACK <= left)
+        else:  # nothing moves: only the points already in the goal ball
+            keep = np.flatnonzero(gap <= 0)
         if len(keep) == 0:
             continue
-        keep = keep[_cheapest_per_cell(succ[keep], g[keep], params.grid)]
-        order = keep[np.lexsort((h[keep], g[keep] + h[keep]))]
-        new = _Batch(node, d + 1, succ[order], g[order], h[order], dist[order], m[order])
+        h = _heuristic(dist[keep], eps, action_cost, max_step)[0]
+        g = g[keep]
+        cells = grid.cells(succ[:, keep])
+        first = _cheapest_per_cell(cells, g)
+        keep, h, g, cells = keep[first], h[first], g[first], cells[..., first]
+        sort = np.lexsort((h, g + h))
+        order = keep[sort]
+        new = _Batch(
+            node, d + 1, succ[:, order], g[sort], h[sort], dist[order], m[order], cells[..., sort]
+        )
         batches.append(new)
         heapq.heappush(heap, (new.g[0] + new.h[0], new.h[0], next(tie), len(batches) - 1, 0))
 
@@ -145,7 +241,9 @@ def plan(
     rows = _rows(node_parent, node_m, parent, row)
     width = min(_BEAM, (params.max_expansions - expansions) // max(1, params.d_max))
     if generated and width:
-        beam_dist, beam_rows, beam_expansions = _closest_by_beam(tr, p0, goal, params, width)
+        beam_dist, beam_rows, beam_expansions = _closest_by_beam(
+            tr, p0, goal, params, width, grid, successors
+        )
         expansions += beam_expansions
         if (beam_dist, len(beam_rows)) < (dist, depth):
             dist, rows = beam_dist, beam_rows
@@ -168,7 +266,13 @@ def plan(
 
 
 def _closest_by_beam(
-    tr: Transitions, p0: np.ndarray, goal: np.ndarray, params: PlanParams, width: int
+    tr: Transitions,
+    p0: np.ndarray,
+    goal: np.ndarray,
+    params: PlanParams,
+    width: int,
+    grid: _Grid,
+    successors: Successors | None = None,
 ) -> tuple[float, list[int], int]:
     """The in-bounds end nearest goal [3] found by keeping, at each depth up to d_max, the `width`
     grid cells nearest the goal. Returns its distance, transitions rows and the expansions spent."""
@@ -178,14 +282,15 @@ def _closest_by_beam(
     expansions = 0
     for _ in range(params.d_max):
         expansions += len(pos)
-        succ = (pos[:, None, :] + tr.effects[None]).reshape(-1, 3)  # [n * M, 3]
+        eff = tr.effects[None] if successors is None else np.stack([successors(q)[0] for q in pos])
+        succ = (pos[:, None, :] + eff).reshape(-1, 3)  # [n * M, 3]
         ok = np.flatnonzero(in_bounds(succ, params))
         if len(ok) == 0:
             break
         parent, m = np.divmod(ok, M)
         succ = succ[ok]
         dist = np.linalg.norm(succ - goal, axis=1)
-        keep = _cheapest_per_cell(succ, dist, params.grid)
+        keep = _cheapest_per_cell(grid.cells(succ.T), dist)
         keep = keep[np.argsort(dist[keep], kind="stable")[:width]]
         pos, rows = succ[keep], np.concatenate([rows[parent[keep]], m[keep, None]], axis=1)
         if dist[keep[0]] < best[0]:
@@ -203,12 +308,17 @@ def _heuristic(
     return gap + action_cost * need, need
 
 
-def _cheapest_per_cell(pos: np.ndarray, g: np.ndarray, grid: float) -> np.ndarray:
-    """Indices into pos [n, 3] keeping the lowest-g point of each grid cell (same depth)."""
-    cells = np.round(pos / grid).astype(np.int64)
-    order = np.lexsort((g, cells[:, 2], cells[:, 1], cells[:, 0]))
+def _cheapest_per_cell(cells: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Indices keeping the lowest-g point of each grid cell (same depth; ties: the first): cells
+    as `_Grid.cells` gives them (packed keys [n] or cells [3, n]), g [n]."""
+    if cells.ndim == 1:
+        order = np.lexsort((g, cells))
+        same = cells[order[1:]] == cells[order[:-1]]
+    else:
+        order = np.lexsort((g, cells[2], cells[1], cells[0]))
+        same = np.all(cells[:, order[1:]] == cells[:, order[:-1]], axis=0)
     first = np.ones(len(order), bool)
-    first[1:] = np.any(np.diff(cells[order], axis=0) != 0, axis=1)
+    first[1:] = ~same
     return order[first]
 
 

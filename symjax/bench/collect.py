@@ -1,11 +1,8 @@
-"""`symjax bench`: speed measured on the current machine, written as JSON and a markdown table."""
+"""`symjax bench collect`: physics throughput per backend and batch, and one dataset's wall time."""
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -83,72 +80,3 @@ def bench_dataset(cfg: Config) -> dict:
             "backend": manifest["backend"],
             "seconds": time.perf_counter() - t0,
         }
-
-
-def to_markdown(res: dict) -> str:
-    lines = [
-        f"### collect on {res['machine']}",
-        "",
-        "| backend | batch | physics steps/s | interactions/s | compile s |",
-        "| --- | ---: | ---: | ---: | ---: |",
-    ]
-    for backend, r in res.get("collect", {}).items():
-        for row in r["sweep"]:
-            lines.append(
-                f"| {backend} | {row['batch']} | {row['steps_per_s']:,.0f} | "
-                f"{row['interactions_per_s']:,.1f} | {row['compile_s']:.1f} |"
-            )
-    if "dataset" in res:
-        d = res["dataset"]
-        lines += [
-            "",
-            f"`{d['preset']}` dataset: {d['rows']} interactions in {d['seconds']:.1f} s "
-            f"({d['backend']} backend)",
-        ]
-    return "\n".join(lines)
-
-
-def run_bench(
-    what: str,
-    cfg: Config,
-    out: Path,
-    machine: str | None = None,
-    batches: list[int] | None = None,
-    backends: list[str] | None = None,
-    dataset: bool = True,
-) -> dict:
-    import jax
-
-    from symjax.sim.backends import resolve_backend
-
-    machine = machine or machine_name()
-    gpu = resolve_backend("auto") == "mjx"
-    backends = backends or (["mjx", "cpu"] if gpu else ["cpu"])
-    batches = batches or ([64, 256, 1024, 4096, 8192] if gpu else [16, 64, 256])
-    path = out / f"{machine}.json"
-    res = json.loads(path.read_text()) if path.exists() else {}
-    res |= {
-        "machine": machine,
-        "platform": platform.platform(),
-        "cpus": os.cpu_count(),
-        "devices": [str(d) for d in jax.devices()],
-        "preset": cfg.preset,
-    }
-    if what in ("collect", "all"):
-        res["collect"] = bench_collect(cfg, batches, backends)
-    if what in ("collect", "all") and dataset:
-        res["dataset"] = bench_dataset(
-            dataclasses.replace(
-                cfg, collect=dataclasses.replace(cfg.collect, backend="mjx" if gpu else "cpu")
-            )
-        )
-    res["markdown"] = to_markdown(res)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(res, indent=1, sort_keys=True, default=float))
-    os.replace(tmp, path)
-    (out / f"{machine}.md").write_text(res["markdown"] + "\n")
-    return res
-
-
-__all__ = ["run_bench", "machine_name"]

@@ -1,0 +1,244 @@
+"""`symjax bench plan`: A* latency over the preset's Task 1 / Task 2 tests on an agent's library,
+against the same search calling the decoder at every node."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from symjax.config import Config, from_dict
+from symjax.library import EffectLibrary
+
+
+def resolve_agent(
+    cfg: Config, agent: str | Path | None, data: str | Path | None, progress: bool
+) -> Path:
+    """The directory holding library.npz: `agent` itself or agent/agent (a `symjax plan` run).
+    When neither holds one, the preset's agent is trained into `agent` (default
+    runs/<preset>/plan) from `data` (default data/<preset>, collected first if absent)."""
+    run = Path(agent) if agent else Path("runs") / cfg.preset / "plan"
+    for d in (run, run / "agent"):
+        if (d / "library.npz").exists():
+            return d
+    from symjax.agent import train_agent
+
+    data = Path(data) if data else Path("data") / cfg.preset
+    if not (data / "manifest.json").exists():
+        from symjax.data.collect import collect
+
+        collect(cfg, data, progress=progress)
+    train_agent(cfg, data, run, progress=progress)
+    return run / "agent"
+
+
+def load_trained(agent_dir: Path):
+    """(Trained, "") of the effect network `train_agent` built the agent from (agent/../ours,
+    restored as `train_variant` returns it), or (None, why not)."""
+    import jax
+    import optax
+    import orbax.checkpoint as ocp
+    from flax import nnx
+
+    from symjax.train.data import Norm, Splits
+    from symjax.train.loop import Trained, build_model
+
+    run, cfg_file = agent_dir.parent / "ours", agent_dir / "cnmp" / "config.json"
+    need = (run / "ckpt" / "last", run / "norm.json", run / "splits.json", cfg_file)
+    missing = [p for p in need if not p.exists()]
+    if missing:
+        return None, "no trained effect network: " + ", ".join(str(p) for p in missing) + " absent"
+    cfg = from_dict(json.loads(cfg_file.read_text()))
+    last = ocp.CheckpointManager((run / "ckpt" / "last").resolve())
+    step = last.latest_step()
+    if step is None:
+        return None, f"{run / 'ckpt' / 'last'} holds no checkpoint"
+    meta = ocp.StandardCheckpointer().metadata(
+        (run / "ckpt" / "last" / str(step) / "default").resolve()
+    )
+    seeds = int(meta.item_metadata["best_val"].shape[0])
+    # shapes only (eval_shape), and one jit for the fixed non-parameter state: eager init would
+    # compile every initializer separately
+    graphdef, p1, _ = nnx.split(nnx.eval_shape(lambda: build_model(cfg, "ours", 0)), nnx.Param, ...)
+    rest = jax.jit(lambda: nnx.split(build_model(cfg, "ours", 0), nnx.Param, ...)[2])()
+    params = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds,) + x.shape, x.dtype), p1)
+    tx = optax.adam(cfg.train.lr)
+    template = {
+        "params": params,
+        "opt_state": jax.eval_shape(jax.vmap(tx.init), params),
+        "best_params": params,
+        "best_val": np.full(seeds, np.inf, np.float32),
+        "epoch": 0,
+    }
+    state = last.restore(step, args=ocp.args.StandardRestore(template))
+    best = np.isfinite(np.asarray(state["best_val"])).all()
+    splits = json.loads((run / "splits.json").read_text())
+    trained = Trained(
+        cfg,
+        "ours",
+        tuple(cfg.train.seeds[:seeds]),
+        graphdef,
+        state["best_params"] if best else state["params"],
+        rest,
+        Norm.from_dict(json.loads((run / "norm.json").read_text())),
+        Splits(**{k: np.asarray(v) for k, v in splits.items()}),
+    )
+    return trained, ""
+
+
+def _timed(fn, *args):
+    """(fn(*args), wall ms, process CPU ms): CPU time is what the plan costs when other
+    processes share the cores; wall time is its latency."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = fn(*args)
+    return res, 1000 * (time.perf_counter() - t0), 1000 * (time.process_time() - c0)
+
+
+def _stats(wall: list[float], cpu: list[float], results: list) -> dict:
+    reached = [r.reached for r in results]
+    out = {
+        "median_ms": float(np.median(wall)),
+        "p95_ms": float(np.percentile(wall, 95)),
+        "max_ms": float(np.max(wall)),
+        "cpu_median_ms": float(np.median(cpu)),
+        "cpu_p95_ms": float(np.percentile(cpu, 95)),
+        "expansions_median": float(np.median([r.expansions for r in results])),
+        "reached_pct": 100.0 * float(np.mean(reached)),
+        "budget_spent_pct": 100.0 * float(np.mean(["budget" in r.message for r in results])),
+        "plans": len(wall),
+    }
+    if any(reached):
+        out["reached_median_ms"] = float(
+            np.median([w for w, r in zip(wall, reached, strict=True) if r])
+        )
+    return out
+
+
+def plan_cases(cfg: Config, z_o_of: dict[str, list[int]]) -> list[tuple]:
+    """(task, object, z_o, start [3], goal [3]) of run 0's tests of every task object."""
+    from symjax.sim.scene import build_scene
+    from symjax.tasks import task1_tests, task2_tests
+
+    cases = []
+    for obj, z_os in z_o_of.items():
+        rest_z = build_scene(obj).rest_z
+        for task, make in ((1, task1_tests), (2, task2_tests)):
+            tests = make(cfg, cfg.plan.tests_per_object, 0, rest_z)
+            for z_o in z_os:
+                for s, g in zip(tests.start, tests.goal, strict=True):
+                    cases.append((task, obj, z_o, np.array([s[0], s[1], rest_z]), g))
+    return cases
+
+
+def time_planners(
+    cfg: Config, library: EffectLibrary, cases: list[tuple], decoder=None, naive_tests: int = 10
+) -> dict:
+    """Library A* (`execute.safe_plan`, as execution plans) on every case; the decoder-in-the-loop
+    A* (`planning.naive`, `decoder` a DecoderEffects) on `naive_tests` cases spread over them."""
+    from symjax.execute import safe_plan
+    from symjax.planning.astar import PlanParams
+    from symjax.planning.naive import naive_plan
+
+    params = PlanParams.from_config(cfg.plan)
+
+    def library_plan(z_o, start, goal):
+        return safe_plan(library.for_object(z_o), library.allowed(z_o), start, goal, params)
+
+    library_plan(*cases[0][2:])  # warm-up
+    runs = [_timed(library_plan, *c[2:]) for c in cases]
+    results, wall, cpu = (list(x) for x in zip(*runs, strict=True))
+    out = _stats(wall, cpu, results)
+    out["per_task"] = {}
+    for task in (1, 2):
+        idx = [i for i, c in enumerate(cases) if c[0] == task]
+        out["per_task"][f"task{task}"] = _stats(
+            [wall[i] for i in idx], [cpu[i] for i in idx], [results[i] for i in idx]
+        )
+    if decoder is None:
+        return out
+    pick = np.unique(
+        np.linspace(0, len(cases) - 1, min(naive_tests, len(cases))).round().astype(int)
+    )
+    z_o = cases[0][2]
+    _, compile_ms, _ = _timed(decoder, z_o, np.flatnonzero(library.allowed(z_o)))
+    naive, lib, calls, same = [], [], [], 0
+    for i in pick:  # each naive plan beside a fresh library plan of the same test: same load
+        _, _, z_o, start, goal = cases[i]
+        before = decoder.calls
+        res, *t = _timed(naive_plan, decoder, z_o, library.allowed(z_o), start, goal, params)
+        calls.append(decoder.calls - before)
+        ref, *t_lib = _timed(library_plan, z_o, start, goal)
+        naive.append(t)
+        lib.append(t_lib)
+        same += res.steps == ref.steps and res.reached == ref.reached
+    (n_wall, n_cpu), (l_wall, l_cpu) = np.median(naive, axis=0), np.median(lib, axis=0)
+    out |= {
+        "naive_median_ms": float(n_wall),
+        "naive_p95_ms": float(np.percentile(np.asarray(naive)[:, 0], 95)),
+        "naive_cpu_median_ms": float(n_cpu),
+        "naive_plans": len(pick),
+        "naive_same_plans": int(same),
+        "naive_decoder_calls_median": float(np.median(calls)),
+        "naive_compile_s": compile_ms / 1000,
+        "library_median_ms_same_tests": float(l_wall),
+        "library_cpu_median_ms_same_tests": float(l_cpu),
+        "speedup": float(n_wall / l_wall),
+        "speedup_cpu": float(n_cpu / l_cpu),
+    }
+    return out
+
+
+def bench_plan(
+    cfg: Config,
+    agent: str | Path | None = None,
+    data: str | Path | None = None,
+    naive_tests: int = 10,
+    progress: bool = False,
+) -> dict:
+    """Planner latency on the agent's library over the tests of `cfg` (its task objects,
+    tests_per_object, run 0). Object symbols come from the agent's effect network; without it
+    every object symbol with support is planned for, and the naive planner is not run."""
+    from symjax.planning.naive import DecoderEffects
+    from symjax.run_tasks import object_symbol
+
+    agent_dir = resolve_agent(cfg, agent, data, progress)
+    library = EffectLibrary.load(agent_dir / "library.npz")
+    trained, why = load_trained(agent_dir)
+    decoder = None
+    if trained is not None:
+        m, norm = trained.model(0), trained.norm
+        s = trained.cfg.model
+        decoder = _checked(
+            DecoderEffects(m, norm.effect_mean, norm.effect_std, s.s_o, s.s_a), library
+        )
+        if decoder is None:
+            why = "the effect network in the run dir does not decode to this library"
+    if decoder is not None:
+        z_o_of = {obj: [object_symbol(trained, obj, cfg)] for obj in cfg.plan.task_objects}
+    else:
+        support = [z for z in range(library.E.shape[0]) if library.allowed(z).any()]
+        z_o_of = {obj: support for obj in cfg.plan.task_objects}
+    out = time_planners(cfg, library, plan_cases(cfg, z_o_of), decoder, naive_tests)
+    out |= {
+        "agent": str(agent_dir),
+        "preset": cfg.preset,
+        "tests_per_object": cfg.plan.tests_per_object,
+        "max_expansions": cfg.plan.max_expansions,
+        "z_o": z_o_of,
+    }
+    if decoder is None:
+        out["naive"] = why
+    return out
+
+
+def _checked(decoder, library: EffectLibrary):
+    """The decoder if it reproduces the library's effects (to float32 round-off), else None."""
+    n_a = library.E.shape[1]
+    for z_o in range(library.E.shape[0]):
+        e = decoder(z_o, np.arange(n_a))
+        if not np.allclose(e, library.E[z_o], atol=1e-5, rtol=1e-4):
+            return None
+    decoder.calls = 0
+    return decoder

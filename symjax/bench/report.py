@@ -1,0 +1,190 @@
+"""`symjax bench` driver: measure sections, merge them into <machine>.json, write <machine>.md."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+from pathlib import Path
+
+from symjax.bench.collect import bench_collect, bench_dataset, machine_name
+from symjax.config import Config
+
+SECTIONS = ("collect", "train", "plan", "all")
+STAGES = ("collect", "train", "cnmp", "plan", "execute", "total")
+
+
+def _collect_md(res: dict) -> list[str]:
+    lines = [
+        f"### collect on {res['machine']}",
+        "",
+        "| backend | batch | physics steps/s | interactions/s | compile s |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for backend, r in res["collect"].items():
+        for row in r["sweep"]:
+            lines.append(
+                f"| {backend} | {row['batch']} | {row['steps_per_s']:,.0f} | "
+                f"{row['interactions_per_s']:,.1f} | {row['compile_s']:.1f} |"
+            )
+    if "dataset" in res:
+        d = res["dataset"]
+        lines += [
+            "",
+            f"`{d['preset']}` dataset: {d['rows']} interactions in {d['seconds']:.1f} s "
+            f"({d['backend']} backend)",
+        ]
+    return lines
+
+
+def _train_md(res: dict) -> list[str]:
+    t = res["train"]
+    lines = [
+        f"### train steps on {res['machine']} (`{t['model_preset']}` networks, synthetic batches)",
+        "",
+        f"1-min load average at the start: {t.get('load_avg_1m', float('nan')):.1f} on "
+        f"{res.get('cpus')} cores.",
+        "",
+        "| step | batch x models | epoch mode | steps/s | samples/s | per model | compile s |",
+        "| --- | ---: | --- | ---: | ---: | ---: | ---: |",
+    ]
+    for name in ("effect", "cnmp"):
+        r = t[name]
+        lines.append(
+            f"| {name} | {r['batch']} x {r['models']} | {r['epoch_mode']} | "
+            f"{r['steps_per_s']:.2f} | {r['samples_per_s']:,.0f} | "
+            f"{r['samples_per_s_per_model']:,.0f} | {r['compile_s']:.1f} |"
+        )
+    return lines
+
+
+def _plan_md(res: dict) -> list[str]:
+    p = res["plan"]
+    lines = [
+        f"### planning on {res['machine']} (`{p['preset']}` tests, library `{p['agent']}`)",
+        "",
+        f"Library A* (`safe_plan`, budget {p['max_expansions']} expansions), run 0's tests of "
+        "every task object; wall time, and process CPU time (what the plan costs when other "
+        "processes share the cores). 1-min load average at the start: "
+        f"{p.get('load_avg_1m', float('nan')):.1f} on {res.get('cpus')} cores.",
+        "",
+        "| tests | plans | reached | budget spent | median ms | p95 ms | CPU median ms | "
+        "CPU p95 ms | expansions median |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for name, r in [("all", p)] + list(p["per_task"].items()):
+        lines.append(
+            f"| {name} | {r['plans']} | {r['reached_pct']:.0f} % | {r['budget_spent_pct']:.0f} % | "
+            f"{r['median_ms']:.1f} | {r['p95_ms']:.1f} | {r['cpu_median_ms']:.1f} | "
+            f"{r['cpu_p95_ms']:.1f} | {r['expansions_median']:.0f} |"
+        )
+    if "reached_median_ms" in p:
+        lines += ["", f"Plans that reach the goal: median {p['reached_median_ms']:.1f} ms."]
+    if "naive_median_ms" in p:
+        lines += [
+            "",
+            f"Decoder-in-the-loop A* (one jitted decoder call per expanded node) on "
+            f"{p['naive_plans']} of these tests, each beside a library plan of the same test: "
+            f"median {p['naive_median_ms']:.1f} ms (CPU {p['naive_cpu_median_ms']:.1f} ms) against "
+            f"{p['library_median_ms_same_tests']:.1f} ms (CPU "
+            f"{p['library_cpu_median_ms_same_tests']:.1f} ms): the library is "
+            f"**{p['speedup']:.1f}x** faster per plan ({p['speedup_cpu']:.1f}x in CPU time); "
+            f"{p['naive_same_plans']}/{p['naive_plans']} identical plans; "
+            f"{p['naive_decoder_calls_median']:.0f} decoder calls per plan (median).",
+        ]
+    else:
+        lines += ["", f"Decoder-in-the-loop A*: not measured ({p['naive']})."]
+    return lines
+
+
+def to_markdown(res: dict) -> str:
+    parts = []
+    for key, fn in (("collect", _collect_md), ("train", _train_md), ("plan", _plan_md)):
+        if key in res:
+            parts.append("\n".join(fn(res)))
+    if "timing_s" in res:
+        t = res["timing_s"]
+        rows = [f"| {k} | {t[k]:.1f} |" for k in STAGES if k in t]
+        parts.append(
+            "\n".join(
+                [
+                    f"### end-to-end stages (`{res['timing_source']}`)",
+                    "",
+                    "| stage | s |",
+                    "| --- | ---: |",
+                ]
+                + rows
+            )
+        )
+    return "\n\n".join(parts)
+
+
+def read_timing(results: str | Path) -> dict:
+    """timing_s of a results.json (`symjax reproduce`), as floats."""
+    res = json.loads(Path(results).read_text())
+    if "timing_s" not in res:
+        raise ValueError(f"{results}: no timing_s in this results.json")
+    return {k: float(v) for k, v in res["timing_s"].items()}
+
+
+def run_bench(
+    what: str,
+    cfg: Config,
+    out: Path,
+    machine: str | None = None,
+    batches: list[int] | None = None,
+    backends: list[str] | None = None,
+    dataset: bool = True,
+    agent: str | Path | None = None,
+    data: str | Path | None = None,
+    naive_tests: int = 10,
+    results: str | Path | None = None,
+    progress: bool = False,
+) -> dict:
+    """Measure `what` (collect | train | plan | all) and merge it into out/<machine>.json, keeping
+    the sections not measured this time; rewrite out/<machine>.md from the merged result."""
+    import jax
+
+    from symjax.sim.backends import resolve_backend
+
+    if what not in SECTIONS:
+        raise ValueError(f"unknown bench {what!r}: choose one of {', '.join(SECTIONS)}")
+    machine = machine or machine_name()
+    gpu = resolve_backend("auto") == "mjx"
+    path = out / f"{machine}.json"
+    res = json.loads(path.read_text()) if path.exists() else {}
+    res |= {
+        "machine": machine,
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "devices": [str(d) for d in jax.devices()],
+    }
+    if what in ("collect", "all"):
+        backends = backends or (["mjx", "cpu"] if gpu else ["cpu"])
+        batches = batches or ([64, 256, 1024, 4096, 8192] if gpu else [16, 64, 256])
+        res["preset"] = cfg.preset
+        res["collect"] = bench_collect(cfg, batches, backends)
+        if dataset:
+            backend = "mjx" if gpu else "cpu"
+            collect = dataclasses.replace(cfg.collect, backend=backend)
+            res["dataset"] = bench_dataset(dataclasses.replace(cfg, collect=collect))
+    if what in ("train", "all"):
+        from symjax.bench.train import bench_train
+
+        load = os.getloadavg()[0]
+        res["train"] = bench_train(cfg) | {"load_avg_1m": load}
+    if what in ("plan", "all"):
+        from symjax.bench.plan import bench_plan
+
+        load = os.getloadavg()[0]
+        res["plan"] = bench_plan(cfg, agent, data, naive_tests, progress) | {"load_avg_1m": load}
+    if what == "all" and results is not None:
+        res["timing_s"], res["timing_source"] = read_timing(results), str(results)
+    res["markdown"] = to_markdown(res)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(res, indent=1, sort_keys=True, default=float))
+    os.replace(tmp, path)
+    (out / f"{machine}.md").write_text(res["markdown"] + "\n")
+    return res

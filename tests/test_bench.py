@@ -1,0 +1,127 @@
+"""`symjax bench` train / plan: schema and finite positive numbers; naive A* = library A*."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+
+def positive_finite(d: dict, keys) -> None:
+    for k in keys:
+        assert isinstance(d[k], float) and math.isfinite(d[k]) and d[k] > 0, (k, d[k])
+
+
+@pytest.fixture(scope="module")
+def decoder_and_library(debug_cfg):
+    """A debug effect network with random weights (effects of a few cm) as a
+    DecoderEffects, and the library `symjax.library` builds from the same network."""
+    from flax import nnx
+
+    from symjax.bench.train import random_init
+    from symjax.library import EffectLibrary, decode_all
+    from symjax.planning.naive import DecoderEffects
+    from symjax.train.loop import build_model
+
+    m = debug_cfg.model
+    model = nnx.merge(*random_init(lambda key: build_model(debug_cfg, "ours", key)))
+    mean, std = np.zeros(7, np.float32), np.full(7, 0.05, np.float32)
+    E = np.asarray(decode_all(model, m.s_o, m.s_a)) * std + mean
+    support = np.full((2**m.s_o, 2**m.s_a), 5)
+    library = EffectLibrary(E[..., :3].astype(np.float32), support, 3)
+    return DecoderEffects(model, mean, std, m.s_o, m.s_a), library
+
+
+def test_train_schema(debug_cfg):
+    from symjax.bench.train import bench_train
+
+    r = bench_train(debug_cfg, effect_steps=1, cnmp_steps=1, reps=1, batch=4, seeds=2, cnmp_batch=4)
+    positive_finite(r, ["effect_samples_per_s", "cnmp_samples_per_s", "effect_steps_per_s"])
+    assert r["effect"]["models"] == 2 and r["effect"]["batch"] == 4
+    assert r["effect_samples_per_s"] == pytest.approx(2 * r["effect_samples_per_s_per_model"])
+
+
+def test_naive_equals_library_planner(debug_cfg, decoder_and_library):
+    """Same search: with effects bit-identical to the library's (the library taken from the same
+    jitted call) every field of the result agrees; the decoder runs once per expanded node plus
+    once at the root. Against the library built by `decode_all`, the plans agree."""
+    from symjax.planning import PlanParams, plan
+    from symjax.planning.naive import naive_plan
+
+    decoder, library = decoder_and_library
+    params = PlanParams(max_expansions=200)
+    rng = np.random.default_rng(0)
+    start = np.array([0.65, 0.0, 0.025])
+    n_reached = 0
+    for z_o in range(2):
+        all_a = np.ones(library.E.shape[1], bool)
+        exact = decoder(z_o, np.flatnonzero(all_a))
+        for _ in range(3):
+            a, t = rng.integers(library.E.shape[1], size=2), rng.integers(library.T, size=2)
+            goal = start + exact[a[0], t[0]] + exact[a[1], t[1]]
+            calls = decoder.calls
+            naive = naive_plan(decoder, z_o, all_a, start, goal, params)
+            ref = plan(exact, all_a, start, goal, params)
+            assert naive.steps == ref.steps and naive.expansions == ref.expansions
+            assert naive.cost == ref.cost and naive.message == ref.message
+            np.testing.assert_array_equal(naive.positions, ref.positions)
+            if ref.reached:
+                n_reached += 1
+                assert decoder.calls - calls == ref.expansions + 1
+            allowed = library.allowed(z_o) & (rng.random(len(all_a)) < 0.7)
+            allowed[a[0]] = True
+            built = plan(library.for_object(z_o), allowed, start, goal, params)
+            assert naive_plan(decoder, z_o, allowed, start, goal, params).steps == built.steps
+    assert n_reached >= 3
+
+
+def test_plan_schema(debug_cfg, decoder_and_library):
+    from symjax.bench.plan import plan_cases, time_planners
+
+    decoder, library = decoder_and_library
+    cases = plan_cases(debug_cfg, {"cube": [0, 1]})
+    assert len(cases) == 2 * 2 * debug_cfg.plan.tests_per_object
+    r = time_planners(debug_cfg, library, cases, decoder, naive_tests=2)
+    positive_finite(
+        r, ["median_ms", "p95_ms", "cpu_median_ms", "naive_median_ms", "speedup", "speedup_cpu"]
+    )
+    assert r["p95_ms"] >= r["median_ms"] and r["plans"] == len(cases)
+    assert r["naive_plans"] == 2 and r["naive_same_plans"] == 2
+    assert set(r["per_task"]) == {"task1", "task2"}
+
+
+def test_markdown_and_timing(tmp_path):
+    from symjax.bench.report import read_timing, to_markdown
+
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"timing_s": {"collect": 40, "train": 300.5, "total": 400}}))
+    timing = read_timing(path)
+    assert timing == {"collect": 40.0, "train": 300.5, "total": 400.0}
+    md = to_markdown({"machine": "m", "timing_s": timing, "timing_source": str(path)})
+    assert "| train | 300.5 |" in md
+    path.write_text("{}")
+    with pytest.raises(ValueError, match="timing_s"):
+        read_timing(path)
+
+
+@pytest.mark.slow
+def test_cli_bench_plan_trains_a_debug_agent(tmp_path, monkeypatch):
+    """`symjax bench plan` without an agent trains the debug one, runs the naive planner on the
+    restored network and merges into an existing machine JSON, keeping its other sections."""
+    from symjax.cli import main
+
+    out = tmp_path / "bench"
+    out.mkdir()
+    row = {"batch": 16, "steps_per_s": 1.0, "interactions_per_s": 1.0, "compile_s": 0.0}
+    collect = {"cpu": {"steps_per_s": 1.0, "interactions_per_s": 1.0, "batch": 16, "sweep": [row]}}
+    (out / "test.json").write_text(json.dumps({"machine": "test", "collect": collect}))
+    monkeypatch.chdir(tmp_path)
+    argv = ["bench", "plan", "--preset", "debug", "--machine", "test", "--out", str(out)]
+    argv += ["--agent", str(tmp_path / "run"), "--data", str(tmp_path / "data"), "--quiet"]
+    assert main(argv + ["--naive-tests", "2"]) == 0
+    res = json.loads((out / "test.json").read_text())
+    assert res["collect"] == collect and res["machine"] == "test"
+    positive_finite(res["plan"], ["median_ms", "p95_ms", "naive_median_ms", "speedup"])
+    assert res["plan"]["naive_same_plans"] == res["plan"]["naive_plans"] == 2
+    assert (tmp_path / "run" / "agent" / "library.npz").exists()
+    assert "### planning on test" in (out / "test.md").read_text()
