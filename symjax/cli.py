@@ -35,6 +35,8 @@ def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
     if getattr(args, "objects", None):
         collect = dataclasses.replace(collect, objects=tuple(args.objects))
     cfg = dataclasses.replace(cfg, collect=collect)
+    if getattr(args, "devices", None) is not None:
+        cfg = dataclasses.replace(cfg, devices=args.devices)
     if overrides:
         cfg = tyro.cli(Config, default=cfg, args=overrides, prog=f"symjax {args.command}")
     return cfg
@@ -167,11 +169,21 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--backend", choices=["auto", "cpu", "mjx"], default=None)
         sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    def devices_flag(sp):
+        sp.add_argument(
+            "--devices",
+            type=int,
+            default=None,
+            help="JAX devices to split batches over (default: all visible; "
+            "the cpu physics backend ignores it)",
+        )
+
     c = sub.add_parser("collect", help="random exploration -> dataset shards (resumable)")
     common(c, "data/quick")
     c.add_argument(
         "--objects", nargs="+", help="object names or MJCF paths (default: the five seen)"
     )
+    devices_flag(c)
     c.set_defaults(func=cmd_collect)
 
     t = sub.add_parser("train", help="effect network: variants x seeds, Table I (resumable)")
@@ -185,6 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="default: all three",
     )
     t.add_argument("--seeds", type=int, nargs="+", default=None)
+    devices_flag(t)
     t.set_defaults(func=cmd_train)
 
     cn = sub.add_parser("cnmp", help="train the CNMP controller and measure it (resumable)")

@@ -124,6 +124,9 @@ class Config:
     train: TrainConfig = TrainConfig()
     cnmp: CnmpConfig = CnmpConfig()
     plan: PlanConfig = PlanConfig()
+    # JAX devices for mjx collection and training (1-D mesh, batches split over it); None = all
+    # visible (every host's after jax.distributed.initialize()). The cpu backend ignores it.
+    devices: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return json.loads(json.dumps(dataclasses.asdict(self)))

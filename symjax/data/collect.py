@@ -13,6 +13,7 @@ from tqdm.auto import tqdm
 from symjax.config import Config
 from symjax.data.dataset import DatasetWriter, load_dataset
 from symjax.data.stats import dataset_stats, format_stats
+from symjax.sharding import make_mesh
 from symjax.sim.backends import make_engine, resolve_backend
 from symjax.sim.explore import explore, row_seeds
 from symjax.sim.primitives import N_PARAMS
@@ -52,13 +53,17 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
     """Write (or finish) the dataset of cfg into `out`; returns the final manifest."""
     backend = resolve_backend(cfg.collect.backend)
     scenes = [build_scene(o) for o in cfg.collect.objects]  # bad names fail here, before any I/O
-    if backend == "mjx":
+    mesh = None
+    if backend == "mjx":  # the interaction batch is split over these JAX devices
+        mesh = make_mesh(cfg.devices)
         for s in scenes:
             check_mjx(s)
+    # the rows do not depend on the device count, so it is no part of the dataset's identity
+    identity = {k: v for k, v in cfg.to_dict().items() if k != "devices"}
     writer = DatasetWriter(
         out,
         {
-            "config": cfg.to_dict(),
+            "config": identity,
             "backend": backend,
             "objects": [s.name for s in scenes],
             "T": cfg.sim.T,
@@ -82,7 +87,7 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
         for index, j, lo, hi in todo:
             scene = scenes[j]
             if j not in engines:
-                engines[j] = make_engine(scene, cfg.sim.n_sub, backend)
+                engines[j] = make_engine(scene, cfg.sim.n_sub, backend, mesh)
             rows = explore(
                 scene,
                 engines[j],
@@ -105,6 +110,8 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
         "rows": ds.n,
         "collect_seconds": round(time.perf_counter() - t0, 3),
     }
+    if mesh is not None:
+        extra["devices"] = mesh.size  # of this (last) call; the rows are the same for any count
     manifest = writer.finalize(extra)
     if progress:
         print(format_stats(stats))

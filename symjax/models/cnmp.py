@@ -6,8 +6,10 @@ import jax
 import jax.numpy as jnp
 import optax
 from flax import nnx
+from jax.sharding import Mesh
 
 from symjax.config import CnmpConfig
+from symjax.sharding import constrain_batch
 
 N_JOINTS = 7  # 6 UR10e joints (rad) + gripper opening (m)
 
@@ -157,11 +159,16 @@ def random_batches(key: jax.Array, n: int, batch_size: int) -> tuple[jax.Array, 
 
 
 def make_step_fn(
-    graphdef: nnx.GraphDef, tx: optax.GradientTransformation, max_context: int, n_targets: int
+    graphdef: nnx.GraphDef,
+    tx: optax.GradientTransformation,
+    max_context: int,
+    n_targets: int,
+    mesh: Mesh | None = None,
 ):
     """-> step(params, opt_state, rest, data, idx [B], key) -> (params, opt_state, loss): one
     optimiser step on demonstrations idx of data = {trajs [N, T, 7] standardised, gammas [N, G]},
-    with the step's own context and targets drawn from `key`."""
+    with the step's own context and targets drawn from `key`. With a mesh of several devices the
+    batch is split over its "data" axis (params replicated; XLA all-reduces the gradients)."""
 
     def loss_fn(params, rest, batch):
         model = nnx.merge(graphdef, params, rest)
@@ -172,6 +179,7 @@ def make_step_fn(
 
     def step(params, opt_state, rest, data, idx, key):
         batch = sample_batch(key, data["trajs"], data["gammas"], idx, max_context, n_targets)
+        batch = constrain_batch(batch, mesh)
         loss, grads = grad_fn(params, rest, batch)
         updates, opt_state = tx.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, loss
@@ -185,10 +193,11 @@ def make_epoch_fn(
     batch_size: int,
     max_context: int,
     n_targets: int,
+    mesh: Mesh | None = None,
 ):
     """-> epoch(params, opt_state, rest, data, key) -> (params, opt_state, losses [n_steps]): the
     epoch of `random_batches` as one lax.scan over `step`. The caller jits (donating the state)."""
-    step = make_step_fn(graphdef, tx, max_context, n_targets)
+    step = make_step_fn(graphdef, tx, max_context, n_targets, mesh)
 
     def epoch(params, opt_state, rest, data, key):
         idx, keys = random_batches(key, data["trajs"].shape[0], batch_size)

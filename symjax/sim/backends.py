@@ -113,11 +113,14 @@ class MjxEngine:
     """MJX (impl jax): jit(vmap(scan over control points(scan over substeps(mjx.step)))).
 
     The model is closed over as a constant (MJX_NOTES: 16x faster than passing it as an argument),
-    and one compiled function serves every engine and batch of the same scene and size.
+    and one compiled function serves every engine and batch of the same scene and size. With a
+    mesh of several devices the batch is split over its "data" axis (padded to a multiple of the
+    device count); the scenes are independent, so each device runs its shard alone (the only
+    collectives are one-boolean all-reduces of the solver's vmapped while-loop conditions).
     """
 
-    def __init__(self, scene: Scene, n_sub: int):
-        self.scene, self.n_sub = scene, n_sub
+    def __init__(self, scene: Scene, n_sub: int, mesh=None):
+        self.scene, self.n_sub, self.mesh = scene, n_sub, mesh
         key = (id(scene), n_sub)
         if key not in _MJX_FNS:  # the scene is kept in the value so its id stays unique
             _MJX_FNS[key] = (scene, self._build(scene, n_sub))
@@ -154,17 +157,24 @@ class MjxEngine:
 
     def run(self, qpos: np.ndarray, ctrl: np.ndarray) -> Rollout:
         _check(self.scene, np.asarray(qpos), np.asarray(ctrl))
-        sens, qp, qv = self._fn(np.asarray(qpos, np.float32), np.asarray(ctrl, np.float32))
+        qpos, ctrl = np.asarray(qpos, np.float32), np.asarray(ctrl, np.float32)
+        if self.mesh is not None and self.mesh.size > 1:
+            from symjax.sharding import shard_batch, to_host, unpad  # jax only when used
+
+            args, n = shard_batch((qpos, ctrl), self.mesh)
+            return Rollout(*unpad(to_host(self._fn(*args)), n))
+        sens, qp, qv = self._fn(qpos, ctrl)
         return Rollout(np.asarray(sens), np.asarray(qp), np.asarray(qv))
 
     def close(self) -> None:
         pass
 
 
-def make_engine(scene: Scene, n_sub: int, backend: str = "auto"):
-    """The engine for `backend` (auto | cpu | mjx) on this scene."""
+def make_engine(scene: Scene, n_sub: int, backend: str = "auto", mesh=None):
+    """The engine for `backend` (auto | cpu | mjx) on this scene. `mesh` (symjax.sharding) spreads
+    the mjx batch over JAX devices; the cpu engine ignores it (mujoco.rollout uses all threads)."""
     kind = resolve_backend(backend)
-    return CpuEngine(scene, n_sub) if kind == "cpu" else MjxEngine(scene, n_sub)
+    return CpuEngine(scene, n_sub) if kind == "cpu" else MjxEngine(scene, n_sub, mesh)
 
 
 def simulate(scene: Scene, qpos, ctrl, n_sub: int, backend: str = "auto") -> Rollout:

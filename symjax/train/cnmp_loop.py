@@ -27,6 +27,7 @@ from symjax.models.cnmp import (
     make_step_fn,
     random_batches,
 )
+from symjax.sharding import make_mesh, replicate
 from symjax.train.loop import TrainingError, resolve_epoch_mode
 
 ARM = slice(0, 6)  # the UR10e joints (rad); index 6 is the gripper opening (m)
@@ -128,17 +129,20 @@ def trajectory_error_rad(
     return float(np.mean(np.abs(pred[..., ARM] - actions_raw[..., ARM])))
 
 
-def _epoch_runner(graphdef, tx, cfg: Config, n: int, mode: str):
+def _epoch_runner(graphdef, tx, cfg: Config, n: int, mode: str, mesh=None):
     """epoch(params, opt_state, rest, data, key) -> (params, opt_state, losses [n_steps]);
-    "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python."""
+    "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python. `mesh`: split
+    each minibatch over the devices."""
     c = cfg.cnmp
     if mode == "scan":
         return jax.jit(
-            make_epoch_fn(graphdef, tx, c.batch_size, c.max_context, c.n_targets),
+            make_epoch_fn(graphdef, tx, c.batch_size, c.max_context, c.n_targets, mesh),
             donate_argnums=(0, 1),
         )
     plan = jax.jit(lambda k: random_batches(k, n, c.batch_size))
-    step = jax.jit(make_step_fn(graphdef, tx, c.max_context, c.n_targets), donate_argnums=(0, 1))
+    step = jax.jit(
+        make_step_fn(graphdef, tx, c.max_context, c.n_targets, mesh), donate_argnums=(0, 1)
+    )
 
     def epoch(params, opt_state, rest, data, key):
         idx, keys = plan(key)
@@ -186,12 +190,14 @@ def train_cnmp(
     norm = TrajNorm.fit(actions)
     (out / "norm.json").write_text(json.dumps(norm.to_dict()))
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
-    data = jax.device_put({"trajs": norm.standardise(actions), "gammas": gammas})
+    mesh = make_mesh(cfg.devices)  # one device: replicate and the constraints are no-ops
+    data = replicate(jax.device_put({"trajs": norm.standardise(actions), "gammas": gammas}), mesh)
     n, T = actions.shape[:2]
 
     graphdef, params, rest = nnx.split(CNMP(G, c, nnx.Rngs(c.seed)), nnx.Param, ...)
     tx = optax.adam(c.lr)
     opt_state = tx.init(params)
+    params, opt_state, rest = replicate((params, opt_state, rest), mesh)
     start = 0
     mgr = ocp.CheckpointManager(
         (out / "ckpt" / "last").resolve(), options=ocp.CheckpointManagerOptions(max_to_keep=1)
@@ -209,7 +215,7 @@ def train_cnmp(
         )
         mgr.wait_until_finished()
 
-    epoch_fn = _epoch_runner(graphdef, tx, cfg, n, resolve_epoch_mode(cfg.train.epoch_mode))
+    epoch_fn = _epoch_runner(graphdef, tx, cfg, n, resolve_epoch_mode(cfg.train.epoch_mode), mesh)
     end = c.epochs if stop_after is None else min(c.epochs, start + stop_after)
     n_steps = -(-n // c.batch_size)
     base_key = jax.random.key(c.seed)

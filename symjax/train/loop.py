@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 from symjax.config import Config
 from symjax.data.dataset import Dataset
 from symjax.models.effect_net import EffectNet
+from symjax.sharding import make_mesh, replicate
 from symjax.train.data import Norm, Splits, make_splits, model_inputs
 from symjax.train.losses import ALL_CHANNELS, FORCE_CONTACT
 from symjax.train.step import epoch_plan, make_epoch_fn, make_predict_fn, make_step_fn
@@ -61,20 +62,21 @@ def resolve_epoch_mode(mode: str) -> str:
     return mode
 
 
-def make_epoch_runner(graphdef, tx, batch_size: int, n: int, mode: str):
+def make_epoch_runner(graphdef, tx, batch_size: int, n: int, mode: str, mesh=None):
     """epoch(params, opt_state, rest, data, keys [S], action_mask, channel_mask) over S seeds at
     once; "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python. Same
-    numbers."""
+    numbers. `mesh`: split each seed's minibatch over the devices (the seed axis stays whole)."""
     if mode == "scan":
         return jax.jit(
             jax.vmap(
-                make_epoch_fn(graphdef, tx, batch_size), in_axes=(0, 0, None, None, 0, None, None)
+                make_epoch_fn(graphdef, tx, batch_size, mesh),
+                in_axes=(0, 0, None, None, 0, None, None),
             ),
             donate_argnums=(0, 1),
         )
     plan = jax.jit(jax.vmap(lambda k: epoch_plan(k, n, batch_size)))
     step = jax.jit(
-        jax.vmap(make_step_fn(graphdef, tx), in_axes=(0, 0, None, None, 0, 0, None, None)),
+        jax.vmap(make_step_fn(graphdef, tx, mesh), in_axes=(0, 0, None, None, 0, 0, None, None)),
         donate_argnums=(0, 1),
     )
 
@@ -147,14 +149,16 @@ def train_variant(
     (out / "splits.json").write_text(
         json.dumps({k: v.tolist() for k, v in dataclasses.asdict(splits).items()})
     )
-    train = jax.device_put(model_inputs(ds, splits.train, norm))
-    val = jax.device_put(model_inputs(ds, splits.val, norm))
+    mesh = make_mesh(cfg.devices)  # one device: replicate and the constraints are no-ops
+    train = replicate(jax.device_put(model_inputs(ds, splits.train, norm)), mesh)
+    val = replicate(jax.device_put(model_inputs(ds, splits.val, norm)), mesh)
 
     models = [build_model(cfg, variant, s) for s in seeds]
     graphdef, _, rest = nnx.split(models[0], nnx.Param, ...)
     params = _stack([nnx.split(m, nnx.Param, ...)[1] for m in models])
     tx = optax.adam(cfg.train.lr)
     opt_state = jax.vmap(tx.init)(params)
+    params, opt_state, rest = replicate((params, opt_state, rest), mesh)
     best_val = np.full(len(seeds), np.inf, np.float32)
     best_params = jax.tree.map(jnp.copy, params)  # params are donated each epoch
     start = 0
@@ -184,6 +188,7 @@ def train_variant(
         cfg.train.batch_size,
         len(splits.train),
         resolve_epoch_mode(cfg.train.epoch_mode),
+        mesh,
     )
     predict = jax.jit(jax.vmap(make_predict_fn(graphdef), in_axes=(0, None, None, None)))
     full_mask = jnp.array(ALL_CHANNELS)

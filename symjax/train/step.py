@@ -6,7 +6,9 @@ import jax
 import jax.numpy as jnp
 import optax
 from flax import nnx
+from jax.sharding import Mesh
 
+from symjax.sharding import constrain_batch
 from symjax.train.losses import effect_loss
 
 
@@ -19,10 +21,14 @@ def epoch_plan(key: jax.Array, n: int, batch_size: int) -> tuple[jax.Array, jax.
     return perm.reshape(n_batches, -1), jax.random.split(k_steps, n_batches)
 
 
-def make_step_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation):
+def make_step_fn(
+    graphdef: nnx.GraphDef, tx: optax.GradientTransformation, mesh: Mesh | None = None
+):
     """-> step(params, opt_state, rest, data, idx, key, action_mask, channel_mask)
     -> (params, opt_state, loss): one Adam step on rows idx of the device-resident `data`
-    (depth [N, 64, 64], actions [N, T, 7], effects [N, T, 7], standardised)."""
+    (depth [N, 64, 64], actions [N, T, 7], effects [N, T, 7], standardised). With a mesh of
+    several devices the minibatch is split over its "data" axis; params stay replicated, so XLA
+    sums the per-device gradients (an all-reduce) into the same mean-loss gradient."""
 
     def loss_fn(params, rest, batch, key, action_mask, channel_mask):
         model = nnx.merge(graphdef, params, rest)
@@ -32,7 +38,7 @@ def make_step_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation):
     grad_fn = jax.value_and_grad(loss_fn)
 
     def step(params, opt_state, rest, data, idx, key, action_mask, channel_mask):
-        batch = jax.tree.map(lambda a: a[idx], data)
+        batch = constrain_batch(jax.tree.map(lambda a: a[idx], data), mesh)
         loss, grads = grad_fn(params, rest, batch, key, action_mask, channel_mask)
         updates, opt_state = tx.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, loss
@@ -40,11 +46,16 @@ def make_step_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation):
     return step
 
 
-def make_epoch_fn(graphdef: nnx.GraphDef, tx: optax.GradientTransformation, batch_size: int):
+def make_epoch_fn(
+    graphdef: nnx.GraphDef,
+    tx: optax.GradientTransformation,
+    batch_size: int,
+    mesh: Mesh | None = None,
+):
     """-> epoch(params, opt_state, rest, data, key, action_mask, channel_mask)
     -> (params, opt_state, losses [n_batches]): the whole epoch as one lax.scan over `step`.
     The caller jits (donating params and opt_state) and vmaps over seeds."""
-    step = make_step_fn(graphdef, tx)
+    step = make_step_fn(graphdef, tx, mesh)
 
     def epoch(params, opt_state, rest, data, key, action_mask, channel_mask):
         idx, keys = epoch_plan(key, data["effects"].shape[0], batch_size)
