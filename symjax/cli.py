@@ -134,6 +134,21 @@ def cmd_render(args, cfg: Config) -> None:
     print("\n".join(str(p) for p in paths))
 
 
+def cmd_baseline(args, cfg: Config) -> None:
+    from experiments.baseline_dp import METHOD, main
+
+    res = main(
+        cfg, args.data, args.out, args.task_objects, cfg.collect.backend, progress=not args.quiet
+    )
+    for obj, r in res["task1_error_cm"].items():
+        if METHOD in r:
+            s = res["task2_success_pct"][obj][METHOD]
+            print(
+                f"{obj:<12} {METHOD}: task 1 {r[METHOD]['mean']:6.2f} +- {r[METHOD]['std']:.2f} cm"
+                f"   task 2 {s['mean']:5.1f} +- {s['std']:.1f} %"
+            )
+
+
 def cmd_bench(args, cfg: Config) -> None:
     from symjax.bench import run_bench
 
@@ -221,6 +236,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--tests", type=int, default=2)
     r.add_argument("--seed", type=int, default=0)
     r.set_defaults(func=cmd_render)
+
+    bl = sub.add_parser("baseline", help="train a baseline, run Task 1 / 2 with it (resumable)")
+    common(bl, "runs/quick/baseline")
+    bl.add_argument("method", choices=["dp"], help="dp: Diffusion Policy (Chi et al. 2023)")
+    bl.add_argument("--data", required=True, help="dataset directory from `symjax collect`")
+    bl.add_argument(
+        "--objects",
+        nargs="+",
+        dest="task_objects",
+        default=None,
+        help="object names or MJCF paths, besides the preset's plan.task_objects",
+    )
+    bl.set_defaults(func=cmd_baseline)
 
     b = sub.add_parser(
         "bench", help="measure speed on this machine -> results/bench/<machine>.json"

@@ -116,6 +116,35 @@ class PlanConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class DiffusionConfig:
+    """Diffusion Policy baseline (Chi et al., RSS 2023); defaults = the reference's image U-Net
+    (train_diffusion_unet_hybrid_workspace.yaml) except the epochs and the small depth CNN."""
+
+    down_dims: tuple[int, ...] = (512, 1024, 2048)  # ConditionalUnet1D widths
+    step_embed_dim: int = 128  # diffusion-step embedding
+    kernel_size: int = 5
+    n_groups: int = 8  # GroupNorm groups
+    cnn_channels: tuple[int, ...] = (32, 64, 128, 256)  # stride-2 3x3 convs on the depth image
+    image_embed_dim: int = 64  # depth feature (the reference's ResNet18 + spatial softmax: 64)
+    train_steps: int = 100  # DDPM steps, squaredcos_cap_v2 betas, epsilon prediction
+    sampler: str = "ddpm"  # ddpm | ddim
+    inference_steps: int = 100
+    clip_sample: bool = True  # clip the predicted x_0 to [-1, 1] at every denoising step
+    lr: float = 1e-4  # AdamW
+    betas: tuple[float, float] = (0.95, 0.999)
+    weight_decay: float = 1e-6
+    warmup_steps: int = 500  # then cosine decay to 0 over the run
+    ema_power: float = 0.75  # EMA decay 1 - (1 + step)^-power, capped at ema_max
+    ema_max: float = 0.9999
+    batch_size: int = 64
+    epochs: int = 200  # 11k steps on the paper split (3600 rows): ~3-5 min on one H100 (est.)
+    seed: int = 0
+    checkpoint_every: int = 25  # epochs
+    max_executions: int = 4  # policy executions per test (the paper's d_max)
+    execution_step: float = 0.2  # m of start-goal distance per execution (one primitive's reach)
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     preset: str = "quick"
     sim: SimConfig = SimConfig()
@@ -124,6 +153,7 @@ class Config:
     train: TrainConfig = TrainConfig()
     cnmp: CnmpConfig = CnmpConfig()
     plan: PlanConfig = PlanConfig()
+    dp: DiffusionConfig = DiffusionConfig()
     # JAX devices for mjx collection and training (1-D mesh, batches split over it); None = all
     # visible (every host's after jax.distributed.initialize()). The cpu backend ignores it.
     devices: int | None = None
@@ -151,6 +181,19 @@ def _debug() -> Config:
             encoder_hidden=(16,), decoder_hidden=(16,), epochs=2, batch_size=4, checkpoint_every=1
         ),
         plan=PlanConfig(max_expansions=500, tests_per_object=2, runs=1, task_objects=("cube",)),
+        dp=DiffusionConfig(
+            down_dims=(16, 32),
+            step_embed_dim=16,
+            kernel_size=3,
+            cnn_channels=(4, 8),
+            image_embed_dim=8,
+            sampler="ddim",
+            inference_steps=4,
+            warmup_steps=2,
+            batch_size=4,
+            epochs=2,
+            checkpoint_every=1,
+        ),
     )
 
 
@@ -162,6 +205,17 @@ def _quick() -> Config:
         ),
         cnmp=CnmpConfig(epochs=300, checkpoint_every=100),
         plan=PlanConfig(tests_per_object=20, runs=1, max_expansions=1000),
+        dp=DiffusionConfig(  # ~1.3M parameters; the paper-size U-Net (250M) is for a GPU
+            down_dims=(32, 64, 128),
+            step_embed_dim=32,
+            cnn_channels=(16, 32, 64, 64),
+            sampler="ddim",
+            inference_steps=16,
+            lr=1e-3,  # few steps on a CPU: 10x the reference rate, as train.lr in this preset
+            warmup_steps=50,
+            epochs=40,
+            checkpoint_every=10,
+        ),
     )
 
 

@@ -1,0 +1,118 @@
+"""Table II / III, Diffusion Policy column: train (or resume) the DP baseline on the exploration
+data, then run Task 1 (reposition) and Task 2 (stack) on the preset's task objects and any others
+given, on the same seeded tests as `ours` (run r uses test seed r).
+
+Run: python -m experiments.baseline_dp --preset quick --data data/quick --out runs/quick/dp
+(or `symjax baseline dp ...`). Writes out/dp/ (checkpoint, norm, metrics) and out/results.json
+with task1_error_cm / task2_success_pct entries {"<object>": {"diffusion_policy": {...}}}, merged
+into an existing results.json. Paper (DP): Task 1 error cube 5.09, block_x 6.50, block_y 7.99,
+block_z 7.05 cm; Task 2 success cube 37.7, block_x 17.3, block_y 19.7, block_z 18.3 %.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from symjax.config import Config
+
+PAPER_TASK1_CM = {
+    "cube": 5.09, "block_x": 6.50, "block_y": 7.99, "block_z": 7.05,
+    "wide_block": 5.28, "torus": 5.57, "u_block": 6.32, "t_block": 6.84, "cylinder": 6.96,
+}  # fmt: skip
+PAPER_TASK2_PCT = {
+    "cube": 37.67, "block_x": 17.33, "block_y": 19.67, "block_z": 18.33,
+    "wide_block": 38.67, "torus": 53.67, "u_block": 27.0, "t_block": 16.0, "cylinder": 41.67,
+}  # fmt: skip
+METHOD = "diffusion_policy"
+
+
+def _summary(values: list[float]) -> dict:
+    """{"mean", "std" (over runs, ddof 1; 0 for one run), "runs"}."""
+    v = np.asarray(values, np.float64)
+    std = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+    return {"mean": float(v.mean()), "std": std, "runs": [float(x) for x in v]}
+
+
+def main(
+    cfg: Config,
+    data: str | Path,
+    out: str | Path,
+    objects: list[str] | None = None,
+    backend: str = "auto",
+    progress: bool = True,
+) -> dict:
+    """-> results dict (also written to out/results.json). objects: names or MJCF paths added to
+    cfg.plan.task_objects."""
+    from symjax.baselines.dp_tasks import run_dp_task
+    from symjax.baselines.dp_train import train_dp
+    from symjax.data.dataset import load_dataset
+    from symjax.sim.objects import resolve_object
+
+    out = Path(out)
+    todo = list(dict.fromkeys(list(cfg.plan.task_objects) + list(objects or [])))
+    names = {o: resolve_object(o).name for o in todo}  # unknown objects fail before training
+    t0 = time.perf_counter()
+    policy = train_dp(cfg, load_dataset(data), out / "dp", progress)
+    t_train = time.perf_counter() - t0
+    t1, t2, detail = {}, {}, {}
+    for obj in todo:
+        err, succ = [], []
+        for run in range(cfg.plan.runs):
+            r1, r2 = (
+                run_dp_task(
+                    cfg, task, obj, policy, cfg.plan.tests_per_object, seed=run, backend=backend
+                )
+                for task in (1, 2)
+            )
+            err.append(float(r1["errors_cm"].mean()))
+            succ.append(100.0 * float(r2["success"].mean()))
+            if run == 0:
+                detail[names[obj]] = {
+                    "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
+                    "task1_executions": r1["executions"].tolist(),
+                    "task2_success": r2["success"].tolist(),
+                    "task2_executions": r2["executions"].tolist(),
+                }
+        t1[names[obj]] = {METHOD: _summary(err)}
+        t2[names[obj]] = {METHOD: _summary(succ)}
+    res = _merge(out / "results.json", cfg, t1, t2)
+    res["diffusion_policy"] = {
+        "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
+        "tests_per_object": cfg.plan.tests_per_object,
+        "runs": cfg.plan.runs,
+        "sampler": f"{cfg.dp.sampler} x {cfg.dp.inference_steps}",
+        "timing_s": {"train": t_train, "tasks": time.perf_counter() - t0 - t_train},
+        "detail": detail,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    return res
+
+
+def _merge(path: Path, cfg: Config, t1: dict, t2: dict) -> dict:
+    """The results.json at path (if any) with this run's diffusion_policy entries put in."""
+    res = json.loads(path.read_text()) if path.exists() else {}
+    res.setdefault("schema_version", 1)
+    res.setdefault("preset", cfg.preset)
+    for key, new in (("task1_error_cm", t1), ("task2_success_pct", t2)):
+        table = res.setdefault(key, {})
+        for obj, entry in new.items():
+            table.setdefault(obj, {}).update(entry)
+    return res
+
+
+if __name__ == "__main__":
+    from experiments._cli import experiment_args
+
+    cfg, a = experiment_args(__doc__)
+    r = main(cfg, a.data, a.out, backend=a.backend)
+    for obj in r["task1_error_cm"]:
+        e = r["task1_error_cm"][obj][METHOD]["mean"]
+        s = r["task2_success_pct"][obj][METHOD]["mean"]
+        print(
+            f"{obj:<10} DP task1 {e:6.2f} cm   task2 {s:5.1f} %   (paper {PAPER_TASK1_CM.get(obj)})"
+        )

@@ -1,0 +1,1 @@
+"""Baselines the paper compares against: the Diffusion Policy (Chi et al., RSS 2023)."""

@@ -1,0 +1,184 @@
+"""Diffusion Policy networks (Chi et al., RSS 2023): ConditionalUnet1D with FiLM, depth CNN."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import nnx
+
+
+def mish(x: jax.Array) -> jax.Array:
+    return x * jnp.tanh(jax.nn.softplus(x))
+
+
+def sinusoidal_embedding(t: jax.Array, dim: int) -> jax.Array:
+    """Diffusion-step embedding [B, dim] of steps t [B] (the reference's SinusoidalPosEmb)."""
+    half = dim // 2
+    freqs = jnp.exp(jnp.arange(half) * -(math.log(10000.0) / (half - 1)))
+    x = jnp.asarray(t, jnp.float32)[:, None] * freqs[None, :]
+    return jnp.concatenate([jnp.sin(x), jnp.cos(x)], axis=-1)
+
+
+def _groups(channels: int, n_groups: int) -> int:
+    return math.gcd(channels, n_groups)
+
+
+class Conv1dBlock(nnx.Module):
+    """Conv1d -> GroupNorm -> Mish on [B, L, C] (channels last)."""
+
+    def __init__(self, c_in: int, c_out: int, kernel: int, n_groups: int, rngs: nnx.Rngs):
+        pad = kernel // 2
+        self.conv = nnx.Conv(c_in, c_out, (kernel,), padding=((pad, pad),), rngs=rngs)
+        self.norm = nnx.GroupNorm(c_out, num_groups=_groups(c_out, n_groups), rngs=rngs)
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        return mish(self.norm(self.conv(x)))
+
+
+class ResBlock1D(nnx.Module):
+    """ConditionalResidualBlock1D: two Conv1dBlocks, FiLM (per-channel scale and bias predicted
+    from the condition) after the first, a 1x1 conv on the residual when the width changes."""
+
+    def __init__(self, c_in, c_out, cond_dim: int, kernel: int, n_groups: int, rngs: nnx.Rngs):
+        self.block1 = Conv1dBlock(c_in, c_out, kernel, n_groups, rngs)
+        self.block2 = Conv1dBlock(c_out, c_out, kernel, n_groups, rngs)
+        self.film = nnx.Linear(cond_dim, 2 * c_out, rngs=rngs)
+        self.residual = nnx.Conv(c_in, c_out, (1,), rngs=rngs) if c_in != c_out else None
+
+    def __call__(self, x: jax.Array, cond: jax.Array) -> jax.Array:
+        """x [B, L, c_in], cond [B, cond_dim] -> [B, L, c_out]."""
+        scale, bias = jnp.split(self.film(mish(cond))[:, None, :], 2, axis=-1)
+        out = self.block2(scale * self.block1(x) + bias)
+        return out + (x if self.residual is None else self.residual(x))
+
+
+class ConditionalUnet1D(nnx.Module):
+    """Noise-prediction U-Net over the action horizon, as the reference's ConditionalUnet1D
+    (global condition, cond_predict_scale=True): sample [B, L, D], step [B], global_cond [B, G]
+    -> [B, L, D].
+
+    The reference needs L divisible by 2^(len(down_dims) - 1); here the sample is edge-padded to
+    the next such length and the output cropped back, so any horizon (T = 50) works.
+    """
+
+    def __init__(
+        self,
+        input_dim: int,
+        global_cond_dim: int,
+        step_embed_dim: int,
+        down_dims: tuple[int, ...],
+        kernel: int,
+        n_groups: int,
+        rngs: nnx.Rngs,
+    ):
+        dsed = step_embed_dim
+        self.dsed = dsed
+        self.step_mlp1 = nnx.Linear(dsed, 4 * dsed, rngs=rngs)
+        self.step_mlp2 = nnx.Linear(4 * dsed, dsed, rngs=rngs)
+        cond = dsed + global_cond_dim
+        dims = (input_dim,) + tuple(down_dims)
+        in_out = list(zip(dims[:-1], dims[1:], strict=True))
+        self.n_down = len(in_out)
+
+        def res(a, b):
+            return ResBlock1D(a, b, cond, kernel, n_groups, rngs)
+
+        self.down = nnx.List(
+            [
+                nnx.List(
+                    [res(a, b), res(b, b)]
+                    + (
+                        [nnx.Conv(b, b, (3,), strides=2, padding=((1, 1),), rngs=rngs)]
+                        if i < len(in_out) - 1
+                        else []
+                    )
+                )
+                for i, (a, b) in enumerate(in_out)
+            ]
+        )
+        self.mid = nnx.List([res(dims[-1], dims[-1]), res(dims[-1], dims[-1])])
+        self.up = nnx.List(
+            [
+                nnx.List(
+                    [
+                        res(2 * b, a),
+                        res(a, a),
+                        nnx.ConvTranspose(a, a, (4,), strides=2, padding=((2, 2),), rngs=rngs),
+                    ]
+                )
+                for a, b in reversed(in_out[1:])
+            ]
+        )
+        self.final_block = Conv1dBlock(down_dims[0], down_dims[0], kernel, n_groups, rngs)
+        self.final_conv = nnx.Conv(down_dims[0], input_dim, (1,), rngs=rngs)
+
+    def __call__(self, sample: jax.Array, step: jax.Array, global_cond: jax.Array) -> jax.Array:
+        L = sample.shape[1]
+        mult = 2 ** (self.n_down - 1)
+        pad = (-L) % mult
+        x = jnp.pad(sample, ((0, 0), (0, pad), (0, 0)), mode="edge")
+        step = jnp.broadcast_to(jnp.asarray(step), (sample.shape[0],))
+        emb = self.step_mlp2(mish(self.step_mlp1(sinusoidal_embedding(step, self.dsed))))
+        cond = jnp.concatenate([emb, global_cond], axis=-1)
+        skips = []
+        for level in self.down:
+            x = level[1](level[0](x, cond), cond)
+            skips.append(x)
+            if len(level) == 3:
+                x = level[2](x)
+        for block in self.mid:
+            x = block(x, cond)
+        for res1, res2, upsample in self.up:
+            x = upsample(res2(res1(jnp.concatenate([x, skips.pop()], axis=-1), cond), cond))
+        return self.final_conv(self.final_block(x))[:, :L]
+
+
+class DepthEncoder(nnx.Module):
+    """Depth image [B, H, W] (standardised) -> feature [B, embed_dim]: stride-2 3x3 convs with
+    GroupNorm + Mish (the reference swaps BatchNorm for GroupNorm for EMA), flatten, linear."""
+
+    def __init__(self, channels, embed_dim: int, size: int, n_groups: int, rngs: nnx.Rngs):
+        chans = (1,) + tuple(channels)
+        self.convs = nnx.List(
+            [
+                nnx.Conv(a, b, (3, 3), strides=2, rngs=rngs)
+                for a, b in zip(chans[:-1], chans[1:], strict=True)
+            ]
+        )
+        self.norms = nnx.List(
+            [nnx.GroupNorm(b, num_groups=_groups(b, n_groups), rngs=rngs) for b in chans[1:]]
+        )
+        side = size
+        for _ in channels:
+            side = (side + 1) // 2
+        self.head = nnx.Linear(side * side * chans[-1], embed_dim, rngs=rngs)
+
+    def __call__(self, depth: jax.Array) -> jax.Array:
+        x = depth[..., None]
+        for conv, norm in zip(self.convs, self.norms, strict=True):
+            x = mish(norm(conv(x)))
+        return self.head(x.reshape(x.shape[0], -1))
+
+
+class DiffusionPolicyNet(nnx.Module):
+    """eps-prediction network: (noisy actions [B, T, 7], step [B], depth [B, 64, 64],
+    lowdim [B, 6] = [p_0, goal] normalised) -> predicted noise [B, T, 7]."""
+
+    def __init__(self, cfg, size: int, lowdim: int, rngs: nnx.Rngs, action_dim: int = 7):
+        """cfg: symjax.config.DiffusionConfig."""
+        self.encoder = DepthEncoder(cfg.cnn_channels, cfg.image_embed_dim, size, cfg.n_groups, rngs)
+        self.unet = ConditionalUnet1D(
+            action_dim,
+            cfg.image_embed_dim + lowdim,
+            cfg.step_embed_dim,
+            cfg.down_dims,
+            cfg.kernel_size,
+            cfg.n_groups,
+            rngs,
+        )
+
+    def __call__(self, noisy, step, depth, lowdim) -> jax.Array:
+        cond = jnp.concatenate([self.encoder(depth), lowdim], axis=-1)
+        return self.unet(noisy, step, cond)
