@@ -14,12 +14,21 @@ from symjax.config import Config, get_config
 
 def _errors() -> tuple[type[Exception], ...]:
     from symjax.data.dataset import DatasetError
+    from symjax.reproduce import StageError
     from symjax.sim.backends import BackendError
     from symjax.sim.objects import ObjectError
     from symjax.sim.scene import SceneError
     from symjax.train.loop import TrainingError
 
-    return (DatasetError, BackendError, ObjectError, SceneError, TrainingError, ValueError)
+    return (
+        DatasetError,
+        BackendError,
+        ObjectError,
+        SceneError,
+        StageError,
+        TrainingError,
+        ValueError,
+    )
 
 
 def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
@@ -78,7 +87,14 @@ def cmd_train(args, cfg: Config) -> None:
 def cmd_cnmp(args, cfg: Config) -> None:
     from experiments.cnmp_eval import main
 
-    res = main(cfg, args.data, args.out, backend=cfg.collect.backend, progress=not args.quiet)
+    res = main(
+        cfg,
+        args.data,
+        args.out,
+        backend=cfg.collect.backend,
+        progress=not args.quiet,
+        train_dir=args.train_dir,
+    )
     print(
         f"CNMP on {res['rows']} held-out interactions: "
         f"joint error {res['trajectory_error_rad']:.4f} "
@@ -93,7 +109,7 @@ def cmd_plan(args, cfg: Config) -> None:
     from symjax.sim.objects import resolve_object
 
     obj = resolve_object(args.object)  # unknown names fail before any training
-    _, agent = train_agent(cfg, args.data, args.out, progress=not args.quiet)
+    _, agent = train_agent(cfg, args.data, args.out, not args.quiet, args.train_dir)
     trained = agent.trained
     z_o = object_symbol(trained, args.object, cfg)
     res = run_task(
@@ -134,6 +150,30 @@ def cmd_render(args, cfg: Config) -> None:
     print("\n".join(str(p) for p in paths))
 
 
+def cmd_fewshot(args, cfg: Config) -> None:
+    from symjax.agent import train_agent
+    from symjax.fewshot import categorise
+    from symjax.sim.objects import resolve_object
+
+    name = resolve_object(args.object).name  # unknown names fail before any training
+    ds, agent = train_agent(cfg, args.data, args.out, not args.quiet, args.train_dir)
+    res = categorise(
+        cfg, agent.trained, ds, args.object, args.demos, args.seed, cfg.collect.backend
+    )
+    out = Path(args.out)
+    (out / f"fewshot_{name}.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    seen = res["seen_object_symbols"]
+    print(f"{name}: {args.demos} demonstrations, action symbols {res['demo_action_symbols']}")
+    for z, err in res["candidate_errors"].items():
+        carriers = ", ".join(o for o, s in seen.items() if s == z) or "-"
+        cm = res["candidate_position_errors_cm"][z]
+        print(f"  z_o={z}: effect error {err:.3f} (position {cm:.2f} cm)  seen: {carriers}")
+    print(
+        f"effect symbol {res['effect_symbol']} (nearest seen: {res['nearest_seen_by_effect']}); "
+        f"visual symbol {res['visual_symbol']} (nearest seen: {res['nearest_seen_by_visual']})"
+    )
+
+
 def cmd_baseline(args, cfg: Config) -> None:
     from experiments.baseline_dp import METHOD, main
 
@@ -147,6 +187,13 @@ def cmd_baseline(args, cfg: Config) -> None:
                 f"{obj:<12} {METHOD}: task 1 {r[METHOD]['mean']:6.2f} +- {r[METHOD]['std']:.2f} cm"
                 f"   task 2 {s['mean']:5.1f} +- {s['std']:.1f} %"
             )
+
+
+def cmd_reproduce(args, cfg: Config) -> None:
+    from symjax.reproduce import reproduce
+
+    res = reproduce(cfg, args.out, cfg.collect.backend, args.stages, progress=not args.quiet)
+    print(f"total {res.get('timing_s', {}).get('total', 0):.0f} s over all finished stages")
 
 
 def cmd_bench(args, cfg: Config) -> None:
@@ -218,11 +265,13 @@ def build_parser() -> argparse.ArgumentParser:
     cn = sub.add_parser("cnmp", help="train the CNMP controller and measure it (resumable)")
     common(cn, "runs/quick/plan")
     cn.add_argument("--data", required=True)
+    cn.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
     cn.set_defaults(func=cmd_cnmp)
 
     pl = sub.add_parser("plan", help="plan and execute one Task 1 / Task 2 test")
     common(pl, "runs/quick/plan")
     pl.add_argument("--data", required=True)
+    pl.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
     pl.add_argument("--task", type=int, choices=[1, 2], default=1)
     pl.add_argument("--object", default="cube", help="object name or MJCF path")
     pl.add_argument("--seed", type=int, default=0)
@@ -237,6 +286,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0)
     r.set_defaults(func=cmd_render)
 
+    fs = sub.add_parser("fewshot", help="object symbol of a novel object from a few demos")
+    common(fs, "runs/quick/plan")
+    fs.add_argument("--data", required=True)
+    fs.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
+    fs.add_argument("--object", required=True, help="object name or MJCF path")
+    fs.add_argument("--demos", type=int, default=3)
+    fs.add_argument("--seed", type=int, default=0)
+    fs.set_defaults(func=cmd_fewshot)
+
     bl = sub.add_parser("baseline", help="train a baseline, run Task 1 / 2 with it (resumable)")
     common(bl, "runs/quick/baseline")
     bl.add_argument("method", choices=["dp"], help="dp: Diffusion Policy (Chi et al. 2023)")
@@ -249,6 +307,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="object names or MJCF paths, besides the preset's plan.task_objects",
     )
     bl.set_defaults(func=cmd_baseline)
+
+    rp = sub.add_parser(
+        "reproduce", help="every stage end to end (resumable) -> results.json, report.md"
+    )
+    common(rp, "results/quick")
+    rp.add_argument(
+        "--stages", nargs="+", default=None, help="run only these stages (default: all, in order)"
+    )
+    rp.set_defaults(func=cmd_reproduce)
 
     b = sub.add_parser(
         "bench", help="measure speed on this machine -> results/bench/<machine>.json"

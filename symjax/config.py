@@ -7,6 +7,7 @@ import json
 from typing import Any
 
 SEEN_OBJECTS = ("ball", "cube", "block_x", "block_y", "block_z")
+NOVEL_OBJECTS = ("torus", "t_block", "cylinder", "u_block", "wide_block")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,6 +114,8 @@ class PlanConfig:
     tests_per_object: int = 100  # per task and run
     runs: int = 3  # independent test sets (seeds) per object and task
     task_objects: tuple[str, ...] = ("ball", "cube", "block_x", "block_y", "block_z")
+    novel_objects: tuple[str, ...] = NOVEL_OBJECTS  # few-shot categorisation, Table III
+    fewshot_demos: int = 3  # random exploration interactions per novel object (paper: 3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,7 +183,13 @@ def _debug() -> Config:
         cnmp=CnmpConfig(
             encoder_hidden=(16,), decoder_hidden=(16,), epochs=2, batch_size=4, checkpoint_every=1
         ),
-        plan=PlanConfig(max_expansions=500, tests_per_object=2, runs=1, task_objects=("cube",)),
+        plan=PlanConfig(
+            max_expansions=500,
+            tests_per_object=2,
+            runs=1,
+            task_objects=("cube",),
+            novel_objects=("torus",),
+        ),
         dp=DiffusionConfig(
             down_dims=(16, 32),
             step_embed_dim=16,
@@ -221,7 +230,9 @@ def _quick() -> Config:
 
 def _paper() -> Config:
     return Config(
-        preset="paper", collect=CollectConfig(per_object=1000, batch=1000, shard_size=1000)
+        preset="paper",
+        collect=CollectConfig(per_object=1000, batch=1000, shard_size=1000),
+        train=TrainConfig(batch_size=128),  # the paper gives no batch size; 128 as in our runs
     )
 
 

@@ -58,8 +58,9 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
         mesh = make_mesh(cfg.devices)
         for s in scenes:
             check_mjx(s)
-    # the rows do not depend on the device count, so it is no part of the dataset's identity
-    identity = {k: v for k, v in cfg.to_dict().items() if k != "devices"}
+    # what the rows depend on: the world and the exploration (not the models, the planner or the
+    # device count), so later config fields never orphan a dataset
+    identity = {k: v for k, v in cfg.to_dict().items() if k in ("preset", "sim", "collect")}
     writer = DatasetWriter(
         out,
         {
