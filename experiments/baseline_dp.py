@@ -15,8 +15,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 from symjax.config import Config
 
 PAPER_TASK1_CM = {
@@ -30,13 +28,6 @@ PAPER_TASK2_PCT = {
 METHOD = "diffusion_policy"
 
 
-def _summary(values: list[float]) -> dict:
-    """{"mean", "std" (over runs, ddof 1; 0 for one run), "runs"}."""
-    v = np.asarray(values, np.float64)
-    std = float(v.std(ddof=1)) if len(v) > 1 else 0.0
-    return {"mean": float(v.mean()), "std": std, "runs": [float(x) for x in v]}
-
-
 def main(
     cfg: Config,
     data: str | Path,
@@ -47,6 +38,7 @@ def main(
 ) -> dict:
     """-> results dict (also written to out/results.json). objects: names or MJCF paths added to
     cfg.plan.task_objects."""
+    from experiments._stats import summary
     from symjax.baselines.dp_tasks import run_dp_task
     from symjax.baselines.dp_train import train_dp
     from symjax.data.dataset import load_dataset
@@ -58,9 +50,9 @@ def main(
     t0 = time.perf_counter()
     policy = train_dp(cfg, load_dataset(data), out / "dp", progress)
     t_train = time.perf_counter() - t0
-    t1, t2, detail = {}, {}, {}
+    t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
     for obj in todo:
-        err, succ = [], []
+        err, succ, errs, succs = [], [], [], []
         for run in range(cfg.plan.runs):
             r1, r2 = (
                 run_dp_task(
@@ -70,6 +62,8 @@ def main(
             )
             err.append(float(r1["errors_cm"].mean()))
             succ.append(100.0 * float(r2["success"].mean()))
+            errs.append(r1["errors_cm"].round(3).tolist())
+            succs.append(r2["success"].tolist())
             if run == 0:
                 detail[names[obj]] = {
                     "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
@@ -77,9 +71,12 @@ def main(
                     "task2_success": r2["success"].tolist(),
                     "task2_executions": r2["executions"].tolist(),
                 }
-        t1[names[obj]] = {METHOD: _summary(err)}
-        t2[names[obj]] = {METHOD: _summary(succ)}
+        t1[names[obj]] = {METHOD: summary(err)}
+        t2[names[obj]] = {METHOD: summary(succ)}
+        per_test["task1"][names[obj]] = {METHOD: errs}  # [runs][tests], for paired tests
+        per_test["task2"][names[obj]] = {METHOD: succs}
     res = _merge(out / "results.json", cfg, t1, t2)
+    res["per_test"] = per_test
     res["diffusion_policy"] = {
         "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
         "tests_per_object": cfg.plan.tests_per_object,
