@@ -98,12 +98,23 @@ def main(
     out = Path(out)
     ds = load_dataset(data)
     variants = tuple(variants or cfg.train.variants)
+    seeds = tuple(seeds or cfg.train.seeds)
     errors, sym, figures, trained = {}, {}, [], {}
     for v in variants:
         tr = train_variant(cfg, ds, v, out / v, seeds=seeds, progress=progress)
         trained[v] = tr
         errors[v] = effect_errors_cm(tr, ds)
         sym[v] = symbol_stats(tr, ds, tr.splits.test)
+    for v in variants:  # per variant, so runs of single variants (parallel calls) merge
+        (out / v / "effect_errors.json").write_text(
+            json.dumps({"runs": errors[v].tolist(), "symbols": sym[v], "seeds": list(seeds)})
+        )
+    for other in cfg.train.variants:  # variants finished earlier in this directory
+        path = out / other / "effect_errors.json"
+        if other not in errors and path.exists():
+            d = json.loads(path.read_text())
+            if d["seeds"] == list(seeds):
+                errors[other], sym[other] = np.asarray(d["runs"]), d["symbols"]
     table, pvalues = summarise(errors)
     if "ours" in trained:
         try:
@@ -123,6 +134,34 @@ def main(
     }
     (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res
+
+
+def merge(parts: list[dict]) -> dict:
+    """One Table I from results of runs that trained different variants on the same data, split
+    and seeds (e.g. one GPU call per variant): the per-seed errors are re-summarised and the
+    paired t-tests recomputed from them."""
+    first = parts[0]
+    for p in parts[1:]:
+        if (p["seeds"], p["test_rows"], p["preset"]) != (
+            first["seeds"],
+            first["test_rows"],
+            first["preset"],
+        ):
+            raise ValueError("Table I parts differ in seeds, test rows or preset: not mergeable")
+    errors, sym, figures = {}, {}, []
+    for p in parts:
+        for v, d in p["effect_error_cm"].items():
+            errors[v] = np.asarray(d["runs"])
+        sym.update(p["symbols"])
+        figures += [f for f in p["figures"] if f not in figures]
+    table, pvalues = summarise(errors)
+    return {
+        **first,
+        "effect_error_cm": table,
+        "effect_error_pvalues": pvalues,
+        "symbols": sym,
+        "figures": figures,
+    }
 
 
 if __name__ == "__main__":

@@ -92,6 +92,10 @@ def test_table1_end_to_end_on_debug(ds_dir, debug_cfg, tmp_path):
     assert set(s["object_x_z_o"]) == {"cube", "block_x"}
     assert (tmp_path / "t1" / "figures" / "learned_effects_cube_2d.png").stat().st_size > 1000
     assert json.loads((tmp_path / "t1" / "results.json").read_text())["preset"] == "debug"
+    # a later single-variant run (e.g. one GPU call per variant) keeps the others in the table
+    again = main(debug_cfg, ds_dir, tmp_path / "t1", variants=["single_stage"], progress=False)
+    assert again["effect_error_cm"] == res["effect_error_cm"]
+    assert again["effect_error_pvalues"] == res["effect_error_pvalues"]
 
 
 def test_train_refuses_a_corrupt_dataset(ds_dir, tmp_path, capsys):
