@@ -162,7 +162,7 @@ class Runner:
     def stage_videos(self):
         from symjax.render import render_videos
 
-        objs = self.cfg.plan.task_objects[:1]
+        objs = ["cube"] if "cube" in self.cfg.plan.task_objects else self.cfg.plan.task_objects[:1]
         paths = render_videos(self.cfg, self.agent(), objs, (1, 2), 1, self.out)
         return {"videos": [str(Path(p).relative_to(self.out)) for p in paths]}
 
