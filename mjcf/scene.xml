@@ -14,8 +14,10 @@
   </asset>
   <worldbody>
     <light pos="0.6 0 2.0" dir="0 0 -1" directional="true"/>
+    <!-- the floor catches objects pushed off the table (conaffinity only: objects collide with
+         it, the arm and gripper never do), so a fall ends 0.75 m down instead of never -->
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" material="floor_mat"
-          contype="0" conaffinity="0" group="2"/>
+          contype="0" conaffinity="1" group="2" condim="3"/>
     <geom name="table" type="box" size="0.65 0.75 0.02" pos="0.75 0 -0.02" material="table_mat"
           contype="1" conaffinity="3" group="1" condim="4" friction="0.8 0.005 0.0001"
           solref="0.01 1" solimp="0.95 0.99 0.001"/>
