@@ -48,22 +48,11 @@ def test_drift_above_delta_triggers_a_replan(debug_cfg):
     np.testing.assert_allclose(ep.positions[1][0] - ep.positions[0][0], 0.10)
 
 
-def test_task1_episode_end_to_end_cpu(debug_cfg, tmp_path):
-    from symjax.agent import build_agent
-    from symjax.data.collect import collect
-    from symjax.data.dataset import load_dataset
+def test_task1_episode_end_to_end_cpu(debug_run):
     from symjax.run_tasks import object_symbol, run_task
-    from symjax.train.loop import train_variant
 
-    cfg = dataclasses.replace(
-        debug_cfg,
-        collect=dataclasses.replace(debug_cfg.collect, backend="cpu"),
-        plan=dataclasses.replace(debug_cfg.plan, support_threshold=1),
-    )
-    collect(cfg, tmp_path / "ds", progress=False)
-    ds = load_dataset(tmp_path / "ds")
-    tr = train_variant(cfg, ds, "ours", tmp_path / "tr", seeds=(0,), progress=False)
-    agent = build_agent(cfg, ds, tr, tmp_path / "agent", progress=False)
+    cfg, _, _, agent = debug_run  # the shared debug dataset and agent (tests/conftest.py)
+    tr = agent.trained
     z_o = object_symbol(tr, "cube", cfg)
     res = run_task(cfg, 1, "cube", z_o, agent.library, agent.controller, n=2, seed=0, backend="cpu")
     assert res["errors_cm"].shape == (2,) and np.isfinite(res["errors_cm"]).all()
