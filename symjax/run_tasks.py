@@ -20,6 +20,42 @@ def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
     return int(np.asarray(bits_to_int(binarize(logits)))[0])
 
 
+def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: str, run_batch):
+    """The shared shell of every task runner: n seeded tests of `task` on `obj`, batched per scene
+    (one scene per target height in Task 2), each batch executed by
+    run_batch(scene, engine, qpos [B, nq], goals [B, 3], batch_index) -> episodes with `.final`.
+    -> {task, object, episodes, tests, errors_cm [n] (Task 1) | success [n] bool (Task 2)}."""
+    from symjax.tasks import stacked
+
+    rest_z = build_scene(obj).rest_z
+    tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
+    heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))
+    episodes = [None] * n
+    for j, h in enumerate(heights):
+        rows = np.arange(n) if h is None else np.nonzero(tests.target_height == h)[0]
+        scene = build_scene(obj, h)
+        engine = make_engine(scene, cfg.sim.n_sub, backend)
+        try:
+            qpos = np.stack(
+                [
+                    scene.home_qpos(tests.start[i], None if h is None else tests.target_xy[i])
+                    for i in rows
+                ]
+            )
+            eps = run_batch(scene, engine, qpos, tests.goal[rows], j)
+        finally:
+            engine.close()
+        for i, ep in zip(rows, eps, strict=True):
+            episodes[i] = ep
+    final = np.stack([ep.final for ep in episodes])
+    out = {"task": task, "object": obj, "episodes": episodes, "tests": tests}
+    if task == 1:
+        out["errors_cm"] = 100 * np.linalg.norm(final - tests.goal, axis=1)
+    else:
+        out["success"] = stacked(final, tests, rest_z)
+    return out
+
+
 def run_task(
     cfg: Config,
     task: int,
@@ -33,41 +69,13 @@ def run_task(
 ) -> dict:
     """n seeded tests of `task` on `obj` planned with object symbol z_o. Task 1 -> errors_cm [n];
     Task 2 -> success [n] bool. Also the episodes, for reports and figures."""
-    from symjax.tasks import stacked
 
-    rest_z = build_scene(obj).rest_z
-    tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
-    heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))
-    episodes = [None] * n
-    for h in heights:
-        rows = np.arange(n) if h is None else np.nonzero(tests.target_height == h)[0]
-        scene = build_scene(obj, h)
-        engine = make_engine(scene, cfg.sim.n_sub, backend)
-        try:
-            qpos = np.stack(
-                [
-                    scene.home_qpos(tests.start[i], None if h is None else tests.target_xy[i])
-                    for i in rows
-                ]
-            )
-            eps = execute(cfg, scene, engine, controller, library, z_o, qpos, tests.goal[rows])
-        finally:
-            engine.close()
-        for i, ep in zip(rows, eps, strict=True):
-            episodes[i] = ep
-    final = np.stack([ep.final for ep in episodes])
-    out = {
-        "task": task,
-        "object": obj,
-        "z_o": z_o,
-        "episodes": episodes,
-        "tests": tests,
-        "replans": np.array([ep.replans for ep in episodes]),
-    }
-    if task == 1:
-        out["errors_cm"] = 100 * np.linalg.norm(final - tests.goal, axis=1)
-    else:
-        out["success"] = stacked(final, tests, rest_z)
+    def run_batch(scene, engine, qpos, goals, _):
+        return execute(cfg, scene, engine, controller, library, z_o, qpos, goals)
+
+    out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)
+    out["z_o"] = z_o
+    out["replans"] = np.array([ep.replans for ep in out["episodes"]])
     return out
 
 

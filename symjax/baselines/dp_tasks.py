@@ -21,10 +21,8 @@ import numpy as np
 
 from symjax.config import Config
 from symjax.execute import HOME_CTRL, _partial_fn
-from symjax.sim.backends import make_engine
 from symjax.sim.depth import depth_images
-from symjax.sim.scene import Scene, build_scene
-from symjax.tasks import stacked, task1_tests, task2_tests
+from symjax.sim.scene import Scene
 
 
 @dataclasses.dataclass
@@ -102,39 +100,13 @@ def run_dp_task(
     """n seeded tests of `task` on `obj` (the same tests as symjax.run_tasks.run_task for this
     seed) with the Diffusion Policy. Task 1 -> errors_cm [n]; Task 2 -> success [n] bool; also the
     episodes, the tests and the executions per test."""
-    rest_z = build_scene(obj).rest_z
-    tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
-    heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))
+    from symjax.run_tasks import run_episodes
+
     key = jax.random.fold_in(jax.random.key(cfg.dp.seed), 1000 * task + seed)
-    episodes = [None] * n
-    for j, h in enumerate(heights):
-        rows = np.arange(n) if h is None else np.nonzero(tests.target_height == h)[0]
-        scene = build_scene(obj, h)
-        engine = make_engine(scene, cfg.sim.n_sub, backend)
-        try:
-            qpos = np.stack(
-                [
-                    scene.home_qpos(tests.start[i], None if h is None else tests.target_xy[i])
-                    for i in rows
-                ]
-            )
-            eps = dp_execute(
-                cfg, scene, engine, policy, qpos, tests.goal[rows], jax.random.fold_in(key, j)
-            )
-        finally:
-            engine.close()
-        for i, ep in zip(rows, eps, strict=True):
-            episodes[i] = ep
-    final = np.stack([ep.final for ep in episodes])
-    out = {
-        "task": task,
-        "object": obj,
-        "episodes": episodes,
-        "tests": tests,
-        "executions": np.array([ep.n_executions for ep in episodes]),
-    }
-    if task == 1:
-        out["errors_cm"] = 100 * np.linalg.norm(final - tests.goal, axis=1)
-    else:
-        out["success"] = stacked(final, tests, rest_z)
+
+    def run_batch(scene, engine, qpos, goals, j):
+        return dp_execute(cfg, scene, engine, policy, qpos, goals, jax.random.fold_in(key, j))
+
+    out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)
+    out["executions"] = np.array([ep.n_executions for ep in out["episodes"]])
     return out
