@@ -51,7 +51,10 @@ def main(
     policy = train_dp(cfg, load_dataset(data), out / "dp", progress)
     t_train = time.perf_counter() - t0
     t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
+    timing = {"train": t_train}
+    res: dict = {}
     for obj in todo:
+        t_obj = time.perf_counter()
         err, succ, errs, succs = [], [], [], []
         for run in range(cfg.plan.runs):
             r1, r2 = (
@@ -75,18 +78,24 @@ def main(
         t2[names[obj]] = {METHOD: summary(succ)}
         per_test["task1"][names[obj]] = {METHOD: errs}  # [runs][tests], for paired tests
         per_test["task2"][names[obj]] = {METHOD: succs}
-    res = _merge(out / "results.json", cfg, t1, t2)
-    res["per_test"] = per_test
-    res["diffusion_policy"] = {
-        "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
-        "tests_per_object": cfg.plan.tests_per_object,
-        "runs": cfg.plan.runs,
-        "sampler": f"{cfg.dp.sampler} x {cfg.dp.inference_steps}",
-        "timing_s": {"train": t_train, "tasks": time.perf_counter() - t0 - t_train},
-        "detail": detail,
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+        timing[names[obj]] = time.perf_counter() - t_obj
+        # written after every object: a run cut short keeps the objects it finished
+        res = _merge(out / "results.json", cfg, t1, t2)
+        res["per_test"] = per_test
+        res["diffusion_policy"] = {
+            "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
+            "tests_per_object": cfg.plan.tests_per_object,
+            "runs": cfg.plan.runs,
+            "epochs": cfg.dp.epochs,
+            "sampler": f"{cfg.dp.sampler} x {cfg.dp.inference_steps}",
+            "timing_s": timing | {"tasks": time.perf_counter() - t0 - t_train},
+            "objects_done": list(t1),
+            "detail": detail,
+        }
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / "results.json.tmp"
+        tmp.write_text(json.dumps(res, indent=1, sort_keys=True))
+        tmp.replace(out / "results.json")
     return res
 
 

@@ -38,7 +38,6 @@ def load_trained(agent_dir: Path):
     """(Trained, "") of the effect network `train_agent` built the agent from (agent/../ours,
     restored as `train_variant` returns it), or (None, why not)."""
     import jax
-    import optax
     import orbax.checkpoint as ocp
     from flax import nnx
 
@@ -64,14 +63,24 @@ def load_trained(agent_dir: Path):
     graphdef, p1, _ = nnx.split(nnx.eval_shape(lambda: build_model(cfg, "ours", 0)), nnx.Param, ...)
     rest = jax.jit(lambda: nnx.split(build_model(cfg, "ours", 0), nnx.Param, ...)[2])()
     params = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds,) + x.shape, x.dtype), p1)
-    tx = optax.adam(cfg.train.lr)
     template = {
         "params": params,
-        "opt_state": jax.eval_shape(jax.vmap(tx.init), params),
+        # the saved optimizer tree as the checkpoint describes it: only params are used here, and
+        # a checkpoint written by another optax/orbax version may spell empty states differently
+        "opt_state": jax.tree.map(
+            lambda m: jax.ShapeDtypeStruct(m.shape, m.dtype), meta.item_metadata["opt_state"]
+        ),
         "best_params": params,
         "best_val": np.full(seeds, np.inf, np.float32),
         "epoch": 0,
     }
+    here = jax.sharding.SingleDeviceSharding(jax.devices()[0])  # wherever it was saved (a GPU)
+    template = jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype, sharding=here)
+        if not isinstance(x, jax.ShapeDtypeStruct)
+        else jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=here),
+        template,
+    )
     state = last.restore(step, args=ocp.args.StandardRestore(template))
     best = np.isfinite(np.asarray(state["best_val"])).all()
     splits = json.loads((run / "splits.json").read_text())

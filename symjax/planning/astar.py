@@ -34,6 +34,8 @@ __all__ = [
 
 _BEAM = 32  # nodes per depth of the closest-end search run when the goal is not reached
 _SLACK = 1e-9  # round-off allowed when counting the steps still needed, never in the goal test
+_GROUP = 16  # nodes popped and expanded together in one numpy pass
+_TIE = 1e-12  # f = g + h + _TIE * h: among equal f the node nearer the goal first (one sort key)
 
 
 Successors = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -42,14 +44,15 @@ instead of the table (e.g. a model called at every node, `symjax.planning.naive`
 
 
 class _Batch(NamedTuple):
-    """Successors of one expanded node (all at `depth`), sorted by (f, h): pos [3, n], g, h, dist,
-    m [n] (row of the transitions table) and their grid cells (`_Grid.cells`)."""
+    """Successors of one group of expanded nodes, sorted by f: parent node and depth [n],
+    pos [3, n], g, f (= g + h + _TIE * h), dist, m [n] (row of the transitions table) and their
+    grid cells (`_Grid.cells`)."""
 
-    parent: int
-    depth: int
+    parent: np.ndarray
+    depth: np.ndarray
     pos: np.ndarray
     g: np.ndarray
-    h: np.ndarray
+    f: np.ndarray
     dist: np.ndarray
     m: np.ndarray
     cells: np.ndarray
@@ -123,7 +126,14 @@ def search(
 ) -> PlanResult:
     """The A* of `plan` from p0 [3] to goal [3] (both checked) over the rows of `tr`. The effects
     and costs of an expansion are tr's own, or what `successors` returns at the node (tr then only
-    names the rows and bounds the step length for the heuristic)."""
+    names the rows and bounds the step length for the heuristic).
+
+    Nodes are popped in (f, h) order and expanded `_GROUP` at a time, in one numpy pass: popping
+    stops early at a goal, which is returned only once it is the lowest-f open node with no
+    popped node pending, so the result is the one A* would give. A node popped in a group may
+    close its cell before a cheaper node of the same cell and depth is generated; that cheaper
+    node is then expanded too (the closed set keeps (depth, g) of every expansion of a cell and
+    skips only dominated nodes), so grouping changes the work, not the plan's cost."""
     d0 = float(np.linalg.norm(p0 - goal))
     if d0 <= params.epsilon:
         msg = "start already within epsilon of the goal: empty plan"
@@ -135,107 +145,130 @@ def search(
         params.d_max,
         tr.max_step,
     )
-    low, high, goal_c = params.low[:, None], params.high[:, None], goal[:, None]
-    eff = np.ascontiguousarray(tr.effects.T)  # [3, M]: one add per dimension
-    table = (eff, tr.cost, eff.min(axis=1).tolist(), eff.max(axis=1).tolist())
-    all_rows = np.arange(len(tr.cost))
-    low_l, high_l = params.low.tolist(), params.high.tolist()
+    low, high = params.low[:, None, None], params.high[:, None, None]
+    eff_t = np.ascontiguousarray(tr.effects.T)  # [3, M]
+    e_lo, e_hi = eff_t.min(axis=1)[:, None], eff_t.max(axis=1)[:, None]
+    M = len(tr.cost)
     grid = _Grid(params)
     node_parent: list[int] = []  # expanded nodes: parent node and the transitions row into them
     node_m: list[int] = []
     h0 = float(_heuristic(np.array([d0]), eps, action_cost, max_step)[0][0])
     root = _Batch(
-        -1,
-        0,
+        np.array([-1]),
+        np.array([0]),
         p0[:, None],
         np.zeros(1),
-        np.array([h0]),
+        np.array([h0 + _TIE * h0]),
         np.array([d0]),
         np.array([-1]),
         grid.cells(p0[:, None]),
     )
     batches = [root]
-    heap: list[tuple[float, float, int, int, int]] = [(h0, h0, 0, 0, 0)]
+    heap: list[tuple[float, int, int, int]] = [(h0 + _TIE * h0, 0, 0, 0)]
     tie = itertools.count(1)
-    closed: dict = {}
+    closed: dict = {}  # cell -> [(depth, g)] of its expansions
     best = (d0, 0, -1, -1)  # closest generated node: distance, depth, parent node, row
     expansions, generated, budget_spent = 0, 0, False
 
     while heap:
-        _, _, _, b, i = heapq.heappop(heap)
-        batch = batches[b]
-        if i + 1 < len(batch.g):  # the batch is sorted: its next member enters the open list now
-            f_next = batch.g[i + 1] + batch.h[i + 1]
-            heapq.heappush(heap, (f_next, batch.h[i + 1], next(tie), b, i + 1))
-        if batch.dist[i] <= eps:
-            steps, positions = _path(tr, node_parent, node_m, p0, batch.parent, batch.m[i])
-            msg = reached(len(steps), float(batch.dist[i]), expansions)
-            return PlanResult(
-                steps, positions, True, float(batch.dist[i]), float(batch.g[i]), expansions, msg
-            )
-        d = batch.depth
-        if d >= d_max:
-            continue
-        cell = grid.key(batch.cells, i)
-        if closed.get(cell, d_max + 1) <= d:
-            continue
-        if expansions >= params.max_expansions:
-            budget_spent = True
-            break
-        closed[cell] = d
-        node_parent.append(batch.parent)
-        node_m.append(int(batch.m[i]))
-        node = len(node_m) - 1
-        expansions += 1
-
-        p = batch.pos[:, i]
-        if successors is None:
-            eff, cost, e_lo, e_hi = table
-        else:
-            e, cost = successors(p)
-            eff = e.T
-            e_lo, e_hi = eff.min(axis=1).tolist(), eff.max(axis=1).tolist()
-        succ = p[:, None] + eff  # [3, M]
-        # rounding is monotone: if the extreme moves stay inside, every move does
-        pl = p.tolist()
-        if all(a + e >= b for a, e, b in zip(pl, e_lo, low_l, strict=True)) and all(
-            a + e <= b for a, e, b in zip(pl, e_hi, high_l, strict=True)
-        ):
-            m, g = all_rows, batch.g[i] + cost
-        else:
-            ok = (succ >= low) & (succ <= high)
-            m = np.flatnonzero(ok[0] & ok[1] & ok[2])
-            if len(m) == 0:
+        group: list[tuple[int, int]] = []  # (batch, member) of the nodes to expand together
+        while heap and len(group) < _GROUP:
+            b, i = heap[0][2], heap[0][3]
+            batch = batches[b]
+            if batch.dist[i] <= eps:
+                if group:  # expand what was popped first: its successors may be cheaper goals
+                    break
+                parent = int(batch.parent[i])
+                steps, positions = _path(tr, node_parent, node_m, p0, parent, batch.m[i])
+                msg = reached(len(steps), float(batch.dist[i]), expansions)
+                return PlanResult(
+                    steps, positions, True, float(batch.dist[i]), float(batch.g[i]), expansions, msg
+                )
+            heapq.heappop(heap)
+            if i + 1 < len(batch.g):  # the batch is sorted: its next member enters the open list
+                heapq.heappush(heap, (float(batch.f[i + 1]), next(tie), b, i + 1))
+            d = int(batch.depth[i])
+            if d >= d_max:
                 continue
-            succ, g = succ[:, m], batch.g[i] + cost[m]
-        diff = succ - goal_c  # the Euclidean norm summed as np.linalg.norm does, x + y then + z
+            cell, g_i = grid.key(batch.cells, i), float(batch.g[i])
+            done = closed.get(cell)
+            if done is not None and any(dd <= d and gg <= g_i for dd, gg in done):
+                continue
+            if expansions >= params.max_expansions:
+                budget_spent = True
+                break
+            closed.setdefault(cell, []).append((d, g_i))
+            node_parent.append(int(batch.parent[i]))
+            node_m.append(int(batch.m[i]))
+            expansions += 1
+            group.append((b, i))
+        if not group:
+            if budget_spent:
+                break
+            continue
+
+        k = len(group)
+        nodes = np.arange(len(node_m) - k, len(node_m))
+        bs = [batches[b] for b, _ in group]
+        pos = np.stack([bt.pos[:, i] for bt, (_, i) in zip(bs, group, strict=True)], axis=1)
+        g0 = np.array([bt.g[i] for bt, (_, i) in zip(bs, group, strict=True)])
+        dep = np.array([bt.depth[i] for bt, (_, i) in zip(bs, group, strict=True)])
+        if successors is None:
+            eff, cost = eff_t[:, None, :], None
+            inside = np.all(pos + e_lo >= low[..., 0]) and np.all(pos + e_hi <= high[..., 0])
+        else:
+            out = [successors(pos[:, j]) for j in range(k)]
+            eff = np.stack([e.T for e, _ in out], axis=1)  # [3, k, M]
+            cost = np.stack([c for _, c in out])
+            inside = False
+        succ = pos[:, :, None] + eff  # [3, k, M]: row j = the successors of group node j
+        diff = succ - goal[:, None, None]  # the Euclidean norm summed as np.linalg.norm does
         dist = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
-        generated += len(m)
-        k = int(np.argmin(dist))
-        if (dist[k], d + 1) < best[:2]:
-            best = (float(dist[k]), d + 1, node, int(m[k]))
+        # rounding is monotone: if the extreme moves stay inside, every move does
+        if not inside:
+            ok = (succ >= low) & (succ <= high)
+            ok = ok[0] & ok[1] & ok[2]
+            generated += int(ok.sum())
+            dist = np.where(ok, dist, np.inf)  # out of bounds: never kept, never the closest
+        else:
+            generated += dist.size
+        j = int(np.argmin(dist))
+        jn, jm = divmod(j, M)
+        if np.isfinite(dist.flat[j]) and (dist.flat[j], dep[jn] + 1) < best[:2]:
+            best = (float(dist.flat[j]), int(dep[jn]) + 1, int(nodes[jn]), jm)
         # keep n(p) <= steps left, i.e. gap = 0 or ceil(gap / L - slack) <= left; h of those only
-        gap, left = np.maximum(0.0, dist - eps), d_max - d - 1
-        if left == 0:
-            keep = np.flatnonzero(gap <= 0)
-        elif max_step > 0:
-            keep = np.flatnonzero(gap / max_step - _SLACK <= left)
+        gap = np.maximum(0.0, dist - eps)
+        left = (d_max - dep - 1)[:, None]
+        if max_step > 0:
+            keep = np.flatnonzero((gap <= 0) | ((left > 0) & (gap / max_step - _SLACK <= left)))
         else:  # nothing moves: only the points already in the goal ball
             keep = np.flatnonzero(gap <= 0)
-        if len(keep) == 0:
-            continue
-        h = _heuristic(dist[keep], eps, action_cost, max_step)[0]
-        g = g[keep]
-        cells = grid.cells(succ[:, keep])
-        first = _cheapest_per_cell(cells, g)
-        keep, h, g, cells = keep[first], h[first], g[first], cells[..., first]
-        sort = np.lexsort((h, g + h))
-        order = keep[sort]
-        new = _Batch(
-            node, d + 1, succ[:, order], g[sort], h[sort], dist[order], m[order], cells[..., sort]
-        )
-        batches.append(new)
-        heapq.heappush(heap, (new.g[0] + new.h[0], new.h[0], next(tie), len(batches) - 1, 0))
+        if len(keep):
+            parent, m = np.divmod(keep, M)
+            pts = succ.reshape(3, -1)[:, keep]
+            g = g0[parent] + (tr.cost[m] if cost is None else cost.ravel()[keep])
+            cells = grid.cells(pts)
+            first, cells = _cheapest_per_cell_depth(cells, dep[parent] + 1, g, d_max)
+            dist_k = dist.ravel()[keep[first]]
+            h = _heuristic(dist_k, eps, action_cost, max_step)[0]
+            g = g[first]
+            f = g + h + _TIE * h
+            sort = np.argsort(f)
+            order = first[sort]
+            new = _Batch(
+                nodes[parent[order]],
+                dep[parent[order]] + 1,
+                pts[:, order],
+                g[sort],
+                f[sort],
+                dist_k[sort],
+                m[order],
+                cells[..., sort],
+            )
+            batches.append(new)
+            heapq.heappush(heap, (float(new.f[0]), next(tie), len(batches) - 1, 0))
+        if budget_spent:
+            break
 
     dist, depth, parent, row = best
     rows = _rows(node_parent, node_m, parent, row)
@@ -308,6 +341,25 @@ def _heuristic(
     return gap + action_cost * need, need
 
 
+def _cheapest_per_cell_depth(
+    cells: np.ndarray, depth: np.ndarray, g: np.ndarray, d_max: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, their cells) of the lowest-g member of each (cell, depth) among successors with
+    grid cells `cells` (as `_Grid.cells` gives them), depth [n] and g [n]: the others are
+    dominated (same cell, same depth, higher g) and would only be popped to be skipped. Packed
+    cells give one float64 key per member, ordered by (cell, depth, g) in a single argsort."""
+    if cells.ndim > 1:  # unpacked cells: the exact multi-key sort
+        first = _cheapest_per_cell(np.vstack([cells, depth[None]]), g)
+        return first, cells[:, first]
+    key = cells * (d_max + 1) + depth
+    order = np.argsort(key + g / (2.0 * (float(g.max()) + 1.0)))
+    k = key[order]
+    first = np.ones(len(order), bool)
+    first[1:] = k[1:] != k[:-1]
+    first = order[first]
+    return first, cells[first]
+
+
 def _cheapest_per_cell(cells: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Indices keeping the lowest-g point of each grid cell (same depth; ties: the first): cells
     as `_Grid.cells` gives them (packed keys [n] or cells [3, n]), g [n]."""
@@ -315,7 +367,7 @@ def _cheapest_per_cell(cells: np.ndarray, g: np.ndarray) -> np.ndarray:
         order = np.lexsort((g, cells))
         same = cells[order[1:]] == cells[order[:-1]]
     else:
-        order = np.lexsort((g, cells[2], cells[1], cells[0]))
+        order = np.lexsort((g, *cells[::-1]))
         same = np.all(cells[:, order[1:]] == cells[:, order[:-1]], axis=0)
     first = np.ones(len(order), bool)
     first[1:] = ~same

@@ -20,7 +20,7 @@ class PlanParams:
     epsilon: float = 0.02
     action_cost: float = 0.02
     max_expansions: int = 20000
-    grid: float = 0.005
+    grid: float = 0.01
     min_t: int = 1
     bounds_x: tuple[float, float] = (0.25, 1.15)
     bounds_y: tuple[float, float] = (-0.55, 0.55)
@@ -123,7 +123,8 @@ def in_bounds(points: np.ndarray, params: PlanParams) -> np.ndarray:
 
 
 def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
-    """Flatten the allowed actions of library [A, T, 3] and their partial executions t >= min_t."""
+    """Flatten the allowed actions of library [A, T, 3] and their partial executions t >= min_t,
+    one row per half-grid cell of effect (the cheapest: `_cheapest_per_effect_cell`)."""
     lib = check_library(library)
     A, T, _ = lib.shape
     mask = np.asarray(allowed)
@@ -141,7 +142,21 @@ def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
     ts = np.arange(params.min_t, T + 1)
     effects = lib[actions][:, params.min_t - 1 :, :].reshape(-1, 3)
     cost = np.linalg.norm(effects, axis=1) + params.action_cost
-    return Transitions(effects, cost, np.repeat(actions, len(ts)), np.tile(ts, len(actions)))
+    keep = _cheapest_per_effect_cell(effects, cost, params.grid / 2)
+    a, t = np.repeat(actions, len(ts)), np.tile(ts, len(actions))
+    return Transitions(effects[keep], cost[keep], a[keep], t[keep])
+
+
+def _cheapest_per_effect_cell(effects: np.ndarray, cost: np.ndarray, cell: float) -> np.ndarray:
+    """Rows [k] (ascending) keeping the cheapest of the effects [M, 3] that share a cell
+    round(e / cell) (ties: the first row). With cell = grid / 2 two merged moves end within half a
+    closed-set cell of each other per axis, so the search loses nothing it could tell apart:
+    partial executions a few mm apart and actions with the same effect become one successor."""
+    cells = np.round(effects / cell).astype(np.int64)
+    order = np.lexsort((np.arange(len(cost)), cost, cells[:, 2], cells[:, 1], cells[:, 0]))
+    first = np.ones(len(order), bool)
+    first[1:] = np.any(cells[order[1:]] != cells[order[:-1]], axis=1)
+    return np.sort(order[first])
 
 
 def check_start_goal(start: Any, goal: Any, params: PlanParams) -> tuple[np.ndarray, np.ndarray]:
