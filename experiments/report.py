@@ -46,8 +46,10 @@ def _device() -> str:
     return f"{d.platform}:{getattr(d, 'device_kind', '')}".rstrip(":")
 
 
-def assemble(cfg: Config, out: Path) -> dict:
-    """Write out/results.json, out/report.md and out/figures/; return the results."""
+def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
+    """Write out/results.json, out/report.md and out/figures/; return the results. device: where
+    the stages ran, when not all on this process's JAX device (runs assembled from several
+    machines)."""
     from symjax.reproduce import _write_json, copy_figures
 
     out = Path(out)
@@ -63,7 +65,7 @@ def assemble(cfg: Config, out: Path) -> dict:
         "schema_version": 1,
         "preset": cfg.preset,
         "backend": cfg.collect.backend,
-        "device": _device(),
+        "device": device or _device(),
     }
     if train:
         res["effect_error_cm"] = train["effect_error_cm"]

@@ -140,7 +140,7 @@ class DiffusionConfig:
     ema_power: float = 0.75  # EMA decay 1 - (1 + step)^-power, capped at ema_max
     ema_max: float = 0.9999
     batch_size: int = 64
-    epochs: int = 200  # 11k steps on the paper split (3600 rows): ~3-5 min on one H100 (est.)
+    epochs: int = 200  # 11k steps on the paper split (3600 rows): ~8.5 min on one H100
     seed: int = 0
     checkpoint_every: int = 25  # epochs
     max_executions: int = 4  # policy executions per test (the paper's d_max)
@@ -233,6 +233,10 @@ def _paper() -> Config:
         preset="paper",
         collect=CollectConfig(per_object=1000, batch=1000, shard_size=1000),
         train=TrainConfig(batch_size=128),  # the paper gives no batch size; 128 as in our runs
+        # the reference U-Net (250M parameters) at 2.5 s/epoch on one H100: 100 epochs (5.6k
+        # steps) and DDIM x 16 fit training and all Table II/III tests into one 10-minute GPU call
+        # (its 4 GB training state cannot leave the machine); measured in results/paper/baseline
+        dp=DiffusionConfig(epochs=100, sampler="ddim", inference_steps=16, checkpoint_every=100),
     )
 
 

@@ -181,7 +181,9 @@ def time_planners(
         ref, *t_lib = _timed(library_plan, z_o, start, goal)
         naive.append(t)
         lib.append(t_lib)
-        same += res.steps == ref.steps and res.reached == ref.reached
+        # the same moves: steps add up in any order, and decoder round-off (~1e-9 m) may reorder
+        # steps of equal cost
+        same += sorted(res.steps) == sorted(ref.steps) and res.reached == ref.reached
     (n_wall, n_cpu), (l_wall, l_cpu) = np.median(naive, axis=0), np.median(lib, axis=0)
     out |= {
         "naive_median_ms": float(n_wall),

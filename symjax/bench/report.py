@@ -90,7 +90,7 @@ def _plan_md(res: dict) -> list[str]:
             f"{p['library_median_ms_same_tests']:.1f} ms (CPU "
             f"{p['library_cpu_median_ms_same_tests']:.1f} ms): the library is "
             f"**{p['speedup']:.1f}x** faster per plan ({p['speedup_cpu']:.1f}x in CPU time); "
-            f"{p['naive_same_plans']}/{p['naive_plans']} identical plans; "
+            f"{p['naive_same_plans']}/{p['naive_plans']} plans with the same steps; "
             f"{p['naive_decoder_calls_median']:.0f} decoder calls per plan (median).",
         ]
     else:

@@ -3,7 +3,7 @@ from symjax.config import get_config
 from experiments.table3_fewshot import main
 import dataclasses
 cfg = get_config("paper")
-cfg = dataclasses.replace(cfg, plan=dataclasses.replace(cfg.plan, runs=1))
+cfg = dataclasses.replace(cfg, plan=dataclasses.replace(cfg.plan, runs=3))
 t0 = time.time()
 r = main(cfg, "data/paper", "runs/paper/plan", backend="cpu", progress=False, train_dir="runs/paper/train")
 print("elapsed", time.time() - t0)

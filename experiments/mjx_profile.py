@@ -1,0 +1,115 @@
+"""Where MJX-JAX collection time goes: steps/s of the same cube interactions under solver,
+cone and contact settings, and batch sizes (the physics is changed only for the measurement).
+
+Run: python -m experiments.mjx_profile --out results/bench/mjx_profile.json [--batch 4096]
+The settings as collected run at every --batch first, then each variant at the first batch.
+Each variant compiles its own rollout (compile time reported apart) and runs the first
+`--points` control points of `--batch` exploration interactions twice; the second run is timed.
+One JSON line per variant is appended to --out as it finishes, so a run cut short keeps them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import mujoco
+
+
+def _newton(iters: int):
+    def f(m):
+        m.opt.iterations, m.opt.ls_iterations = iters, iters
+
+    return f
+
+
+def _pyramidal(m):
+    m.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+
+
+def _cg(m):
+    m.opt.solver = mujoco.mjtSolver.mjSOL_CG
+
+
+def _no_constraints(m):
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+
+
+def _condim3(m):
+    m.geom_condim[m.geom_condim > 3] = 3
+
+
+VARIANTS = {
+    "as collected (Newton 10/10, elliptic, condim 4)": None,
+    "Newton 4/4": _newton(4),
+    "Newton 2/2": _newton(2),
+    "pyramidal cone": _pyramidal,
+    "condim 3": _condim3,
+    "CG solver": _cg,
+    "no constraints: no contacts, no solver (upper bound)": _no_constraints,
+}
+
+
+def measure(name: str, modify, batch: int, points: int, preset: str = "paper") -> dict:
+    from symjax.config import get_config
+    from symjax.sim.backends import MjxEngine
+    from symjax.sim.explore import plan_interactions, row_seeds
+    from symjax.sim.scene import build_scene
+
+    cfg = get_config(preset)
+    scene = build_scene("cube")  # cached and shared: the variant changes a copy of its model
+    if modify is not None:
+        scene = dataclasses.replace(scene, m=copy.deepcopy(scene.m))  # new id: its own rollout
+        modify(scene.m)
+    plan = plan_interactions(scene, cfg.sim, row_seeds(cfg.collect.seed, 0, 0, batch))
+    qpos, ctrl = plan["qpos0"], plan["ctrl"][:, :points]
+    engine = MjxEngine(scene, cfg.sim.n_sub)
+    t0 = time.perf_counter()
+    engine.run(qpos, ctrl)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    roll = engine.run(qpos, ctrl)
+    dt = time.perf_counter() - t0
+    steps = batch * points * cfg.sim.n_sub
+    return {
+        "variant": name,
+        "batch": batch,
+        "steps": steps,
+        "seconds": dt,
+        "steps_per_s": steps / dt,
+        "compile_s": max(first - dt, 0.0),
+        "object_z_mean": float(roll.qpos[:, scene.obj_qpos + 2].mean()),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    import jax
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--batch", type=int, nargs="+", default=[4096])
+    ap.add_argument("--points", type=int, default=10, help="control points per interaction")
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    device = str(jax.devices()[0].device_kind)
+    base = list(VARIANTS)[0]
+    runs = [(base, b) for b in a.batch] + [(n, a.batch[0]) for n in a.variants if n != base]
+    for name, b in runs:  # the batch sweep as collected first, then the variants at batch[0]
+        row = measure(name, VARIANTS[name], b, a.points) | {"device": device}
+        with out.open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(
+            f"{name:<48} B={b:<6} {row['steps_per_s']:>12,.0f} steps/s  "
+            f"compile {row['compile_s']:.1f} s",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
