@@ -74,6 +74,57 @@ def test_default_grid_never_beats_brute_force():
         assert fast.cost >= ref.cost - 1e-9
 
 
+def test_grouped_expansion_keeps_the_cost(monkeypatch):
+    """Expanding 16 nodes per pass finds plans as cheap as one node at a time: on libraries of
+    straight moves with many near-equal partial executions, and on random ones with 1-2 cm cells
+    where a successor inside the goal ball shares its cell with a cheaper one outside it (which
+    must not replace it)."""
+    from symjax.planning import astar
+
+    rng = np.random.default_rng(11)
+    cases = []
+    for _ in range(12):
+        d = rng.normal(size=(6, 3)) * [1.0, 1.0, 0.02]
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        lib = 0.2 * d[:, None, :] * np.linspace(0, 1, 9)[1:, None]  # [6, 8, 3] straight moves
+        goal = START + lib[rng.integers(6), rng.integers(8)] + lib[rng.integers(6), 7]
+        cases.append((lib, goal, PlanParams(d_max=3, grid=0.002, epsilon=0.01)))
+    for grid in (0.01, 0.02):
+        for seed in range(40):
+            r = np.random.default_rng(seed)
+            lib = r.uniform(-0.15, 0.15, size=(5, 4, 3)) * [1.0, 1.0, 0.05]
+            goal = START + lib[r.integers(5), r.integers(4)] + lib[r.integers(5), r.integers(4)]
+            goal = goal + lib[r.integers(5), 3]
+            cases.append((lib, goal, PlanParams(d_max=3, grid=grid, epsilon=0.01)))
+
+    def run():
+        return [plan(lib, np.ones(len(lib), bool), START, g, p) for lib, g, p in cases]
+
+    grouped = run()
+    monkeypatch.setattr(astar, "_GROUP", 1)
+    single = run()
+    for a, b in zip(grouped, single, strict=True):
+        assert a.reached == b.reached
+        if a.reached:
+            assert a.cost == pytest.approx(b.cost, abs=1e-9)
+    assert sum(a.reached for a in grouped) >= 60
+
+
+def test_transitions_merge_moves_within_half_a_cell():
+    """Rows whose effects share a grid/2 cell become one (the cheapest); distinct ones stay."""
+    from symjax.planning.domain import transitions
+
+    lib = np.zeros((2, 3, 3))
+    lib[0] = [[0.1000, 0, 0], [0.1004, 0, 0], [0.2, 0, 0]]  # t=1 and t=2 within 0.4 mm
+    lib[1] = [[0.1001, 0, 0], [0.0, 0.1, 0], [0.0, 0.2, 0]]  # a1 t=1 joins them
+    tr = transitions(lib, np.ones(2, bool), PlanParams(grid=0.01))
+    assert len(tr.cost) == 4
+    merged = np.flatnonzero(np.isclose(tr.effects[:, 0], 0.1, atol=1e-3) & (tr.effects[:, 1] == 0))
+    assert len(merged) == 1 and (tr.action[merged[0]], tr.t[merged[0]]) == (0, 1)  # cheapest
+    fine = transitions(lib, np.ones(2, bool), PlanParams(grid=1e-7))
+    assert len(fine.cost) == 6
+
+
 def test_start_within_epsilon_is_empty_plan():
     lib = random_library(np.random.default_rng(2), 3, 3)
     res = plan(lib, np.ones(3, bool), START, START + [0.01, 0, 0])

@@ -130,10 +130,11 @@ def search(
 
     Nodes are popped in (f, h) order and expanded `_GROUP` at a time, in one numpy pass: popping
     stops early at a goal, which is returned only once it is the lowest-f open node with no
-    popped node pending, so the result is the one A* would give. A node popped in a group may
-    close its cell before a cheaper node of the same cell and depth is generated; that cheaper
-    node is then expanded too (the closed set keeps (depth, g) of every expansion of a cell and
-    skips only dominated nodes), so grouping changes the work, not the plan's cost."""
+    popped node pending. A node popped in a group may close its cell before a cheaper node of the
+    same cell and depth is generated; that cheaper node is then expanded too (the closed set keeps
+    (depth, g) of every expansion of a cell and skips only dominated nodes). Where a cell holds
+    one point (a fine grid) grouping changes the work, not the plan's cost; with coarser cells
+    both orders are optimal up to the grid, and on the tests (1-2 cm cells) they agree."""
     d0 = float(np.linalg.norm(p0 - goal))
     if d0 <= params.epsilon:
         msg = "start already within epsilon of the goal: empty plan"
@@ -248,7 +249,8 @@ def search(
             pts = succ.reshape(3, -1)[:, keep]
             g = g0[parent] + (tr.cost[m] if cost is None else cost.ravel()[keep])
             cells = grid.cells(pts)
-            first, cells = _cheapest_per_cell_depth(cells, dep[parent] + 1, g, d_max)
+            goal_hit = dist.ravel()[keep] <= eps
+            first, cells = _cheapest_per_cell_depth(cells, dep[parent] + 1, g, d_max, goal_hit)
             dist_k = dist.ravel()[keep[first]]
             h = _heuristic(dist_k, eps, action_cost, max_step)[0]
             g = g[first]
@@ -342,16 +344,17 @@ def _heuristic(
 
 
 def _cheapest_per_cell_depth(
-    cells: np.ndarray, depth: np.ndarray, g: np.ndarray, d_max: int
+    cells: np.ndarray, depth: np.ndarray, g: np.ndarray, d_max: int, goal: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(indices, their cells) of the lowest-g member of each (cell, depth) among successors with
-    grid cells `cells` (as `_Grid.cells` gives them), depth [n] and g [n]: the others are
-    dominated (same cell, same depth, higher g) and would only be popped to be skipped. Packed
-    cells give one float64 key per member, ordered by (cell, depth, g) in a single argsort."""
+    """(indices, their cells) of the lowest-g member of each (cell, depth, in the goal ball)
+    among successors with grid cells `cells` (as `_Grid.cells` gives them), depth, g and goal [n]:
+    the others are dominated (same cell, same depth, higher g) and would only be popped to be
+    skipped. A point inside the goal ball never gives way to a cheaper one of its cell outside it.
+    Packed cells give one float64 key per member, ordered by (key, g) in a single argsort."""
     if cells.ndim > 1:  # unpacked cells: the exact multi-key sort
-        first = _cheapest_per_cell(np.vstack([cells, depth[None]]), g)
+        first = _cheapest_per_cell(np.vstack([cells, depth[None], goal[None]]), g)
         return first, cells[:, first]
-    key = cells * (d_max + 1) + depth
+    key = (cells * (d_max + 1) + depth) * 2 + goal
     order = np.argsort(key + g / (2.0 * (float(g.max()) + 1.0)))
     k = key[order]
     first = np.ones(len(order), bool)
