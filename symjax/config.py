@@ -105,7 +105,7 @@ class PlanConfig:
     epsilon: float = 0.02  # goal margin (m)
     action_cost: float = 0.02  # m-equivalent added per action, so shorter plans win ties
     max_expansions: int = 2000  # A* budget; the closest plan is returned when it runs out
-    grid: float = 0.01  # closed-set cell (m): half the goal margin (bench: 99 % vs 72 % of plans in budget at 5 mm)
+    grid: float = 0.01  # closed-set cell (m), half the goal margin (5 mm: 72 % vs 99 % in budget)
     support_threshold: int = 3  # (z_o, z_a) pairs seen fewer times in training are not planned with
     min_t: int = 1  # shortest partial execution (control points)
     bounds_x: tuple[float, float] = (0.25, 1.15)  # table area the object may be planned into (m)

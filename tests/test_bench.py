@@ -125,3 +125,23 @@ def test_cli_bench_plan_trains_a_debug_agent(tmp_path, monkeypatch):
     assert res["plan"]["naive_same_plans"] == res["plan"]["naive_plans"] == 2
     assert (tmp_path / "run" / "agent" / "library.npz").exists()
     assert "### planning on test" in (out / "test.md").read_text()
+
+
+@pytest.mark.slow
+def test_mjx_profile_variant_changes_only_its_copy():
+    """experiments.mjx_profile: a variant's physics setting takes effect (without constraints the
+    object falls through the table) and the cached scene every other caller shares is untouched."""
+    import mujoco
+
+    from experiments.mjx_profile import VARIANTS, measure
+    from symjax.sim.scene import build_scene
+
+    name = "no constraints: no contacts, no solver (upper bound)"
+    flags = build_scene("cube").m.opt.disableflags
+    row = measure(name, VARIANTS[name], batch=2, points=2, preset="debug")
+    from symjax.config import get_config
+
+    assert row["steps"] == 2 * 2 * get_config("debug").sim.n_sub and row["steps_per_s"] > 0
+    assert row["object_z_mean"] < 0.0  # fell through the table top (z ~ 0.025 when resting)
+    assert build_scene("cube").m.opt.disableflags == flags
+    assert not flags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
