@@ -15,12 +15,7 @@ SAMPLER=${SAMPLER:-ddim}
 STEPS=${STEPS:-16}
 BUDGET=${BUDGET:-560}  # seconds for the whole run
 RUN=runs/$PRESET/dp_device
-if [ -d .whl_train ] && [ -z "${NO_WHEELS:-}" ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-    --target /tmp/site .whl_train/*.whl || exit 1
-  export PYTHONPATH=/tmp/site:$PWD
-fi
-export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
+source experiments/device_env.sh
 mkdir -p "$RUN"
 ( while sleep 10; do
     for f in "$RUN/results.json" "$RUN/dp/metrics.jsonl" "$RUN/dp/config.json"; do

@@ -10,12 +10,7 @@
 set -u
 OUT=${OUT:?set OUT}
 BUDGET=${BUDGET:-540}  # seconds for the training processes, leaving time to pack
-if [ -d .whl_train ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-    --target /tmp/site .whl_train/*.whl || exit 1
-  export PYTHONPATH=/tmp/site:$PWD
-fi
-export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
+source experiments/device_env.sh
 LOG=$OUT/log.txt
 T0=$(date +%s)
 left() { echo $((BUDGET - ($(date +%s) - T0))); }

@@ -76,9 +76,9 @@ def load_trained(agent_dir: Path):
     }
     here = jax.sharding.SingleDeviceSharding(jax.devices()[0])  # wherever it was saved (a GPU)
     template = jax.tree.map(
-        lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype, sharding=here)
-        if not isinstance(x, jax.ShapeDtypeStruct)
-        else jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=here),
+        lambda x: jax.ShapeDtypeStruct(
+            np.shape(x), getattr(x, "dtype", np.asarray(x).dtype), sharding=here
+        ),
         template,
     )
     state = last.restore(step, args=ocp.args.StandardRestore(template))

@@ -14,6 +14,7 @@ from symjax.planning.domain import (
     PlanParams,
     PlanResult,
     Transitions,
+    cheapest_per_cell,
     check_start_goal,
     execute_prediction,
     in_bounds,
@@ -172,7 +173,7 @@ def search(
     expansions, generated, budget_spent = 0, 0, False
 
     while heap:
-        group: list[tuple[int, int]] = []  # (batch, member) of the nodes to expand together
+        group: list[tuple[np.ndarray, float, int]] = []  # (pos, g, depth) of the nodes to expand
         while heap and len(group) < _GROUP:
             b, i = heap[0][2], heap[0][3]
             batch = batches[b]
@@ -202,7 +203,7 @@ def search(
             node_parent.append(int(batch.parent[i]))
             node_m.append(int(batch.m[i]))
             expansions += 1
-            group.append((b, i))
+            group.append((batch.pos[:, i], g_i, d))
         if not group:
             if budget_spent:
                 break
@@ -210,10 +211,9 @@ def search(
 
         k = len(group)
         nodes = np.arange(len(node_m) - k, len(node_m))
-        bs = [batches[b] for b, _ in group]
-        pos = np.stack([bt.pos[:, i] for bt, (_, i) in zip(bs, group, strict=True)], axis=1)
-        g0 = np.array([bt.g[i] for bt, (_, i) in zip(bs, group, strict=True)])
-        dep = np.array([bt.depth[i] for bt, (_, i) in zip(bs, group, strict=True)])
+        pos = np.stack([p for p, _, _ in group], axis=1)  # [3, k]
+        g0 = np.array([g for _, g, _ in group])
+        dep = np.array([d for _, _, d in group])
         if successors is None:
             eff, cost = eff_t[:, None, :], None
             inside = np.all(pos + e_lo >= low[..., 0]) and np.all(pos + e_hi <= high[..., 0])
@@ -325,7 +325,7 @@ def _closest_by_beam(
         parent, m = np.divmod(ok, M)
         succ = succ[ok]
         dist = np.linalg.norm(succ - goal, axis=1)
-        keep = _cheapest_per_cell(grid.cells(succ.T), dist)
+        keep = cheapest_per_cell(grid.cells(succ.T), dist)
         keep = keep[np.argsort(dist[keep], kind="stable")[:width]]
         pos, rows = succ[keep], np.concatenate([rows[parent[keep]], m[keep, None]], axis=1)
         if dist[keep[0]] < best[0]:
@@ -352,7 +352,7 @@ def _cheapest_per_cell_depth(
     skipped. A point inside the goal ball never gives way to a cheaper one of its cell outside it.
     Packed cells give one float64 key per member, ordered by (key, g) in a single argsort."""
     if cells.ndim > 1:  # unpacked cells: the exact multi-key sort
-        first = _cheapest_per_cell(np.vstack([cells, depth[None], goal[None]]), g)
+        first = cheapest_per_cell(np.vstack([cells, depth[None], goal[None]]), g)
         return first, cells[:, first]
     key = (cells * (d_max + 1) + depth) * 2 + goal
     order = np.argsort(key + g / (2.0 * (float(g.max()) + 1.0)))
@@ -361,20 +361,6 @@ def _cheapest_per_cell_depth(
     first[1:] = k[1:] != k[:-1]
     first = order[first]
     return first, cells[first]
-
-
-def _cheapest_per_cell(cells: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Indices keeping the lowest-g point of each grid cell (same depth; ties: the first): cells
-    as `_Grid.cells` gives them (packed keys [n] or cells [3, n]), g [n]."""
-    if cells.ndim == 1:
-        order = np.lexsort((g, cells))
-        same = cells[order[1:]] == cells[order[:-1]]
-    else:
-        order = np.lexsort((g, *cells[::-1]))
-        same = np.all(cells[:, order[1:]] == cells[:, order[:-1]], axis=0)
-    first = np.ones(len(order), bool)
-    first[1:] = ~same
-    return order[first]
 
 
 def _rows(node_parent: list[int], node_m: list[int], parent: int, row: int) -> list[int]:

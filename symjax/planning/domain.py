@@ -152,11 +152,22 @@ def _cheapest_per_effect_cell(effects: np.ndarray, cost: np.ndarray, cell: float
     round(e / cell) (ties: the first row). With cell = grid / 2 two merged moves end within half a
     closed-set cell of each other per axis, so the search loses nothing it could tell apart:
     partial executions a few mm apart and actions with the same effect become one successor."""
-    cells = np.round(effects / cell).astype(np.int64)
-    order = np.lexsort((np.arange(len(cost)), cost, cells[:, 2], cells[:, 1], cells[:, 0]))
+    cells = np.round(effects / cell).astype(np.int64).T
+    return np.sort(cheapest_per_cell(cells, cost))
+
+
+def cheapest_per_cell(cells: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Indices keeping the lowest-g point of each cell (ties: the first): cells as one key per
+    point [n] (the search's packed cells) or k integer keys per point [k, n], g [n]."""
+    if cells.ndim == 1:
+        order = np.lexsort((g, cells))
+        same = cells[order[1:]] == cells[order[:-1]]
+    else:
+        order = np.lexsort((g, *cells[::-1]))
+        same = np.all(cells[:, order[1:]] == cells[:, order[:-1]], axis=0)
     first = np.ones(len(order), bool)
-    first[1:] = np.any(cells[order[1:]] != cells[order[:-1]], axis=1)
-    return np.sort(order[first])
+    first[1:] = ~same
+    return order[first]
 
 
 def check_start_goal(start: Any, goal: Any, params: PlanParams) -> tuple[np.ndarray, np.ndarray]:
