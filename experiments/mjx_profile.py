@@ -43,8 +43,22 @@ def _condim3(m):
     m.geom_condim[m.geom_condim > 3] = 3
 
 
+def _tolerance(m):
+    m.opt.tolerance = 1e-6  # float32 cannot reach the default 1e-8: every solve runs to the cap
+
+
+def _gripper_ignores_table(m):
+    """Palm and pads stop colliding with the table (12 of the cube's 32 contact slots)."""
+    table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+    m.geom_conaffinity[table] = 1  # objects (contype 1) still land on it
+    for name in ("palm", "pad_left", "pad_right"):
+        m.geom_conaffinity[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = 0
+
+
 VARIANTS = {
     "as collected (Newton 10/10, elliptic, condim 4)": None,
+    "tolerance 1e-6": _tolerance,
+    "gripper ignores table": _gripper_ignores_table,
     "Newton 4/4": _newton(4),
     "Newton 2/2": _newton(2),
     "pyramidal cone": _pyramidal,
@@ -54,7 +68,11 @@ VARIANTS = {
 }
 
 
-def measure(name: str, modify, batch: int, points: int, preset: str = "paper") -> dict:
+def measure(
+    name: str, modify, batch: int, points: int, preset: str = "paper", reference=None
+) -> tuple[dict, object]:
+    """One variant's row, and its final object positions [batch, 3]; with `reference` (those of
+    the settings as collected, same batch) the row says how far the variant's objects end up."""
     from symjax.config import get_config
     from symjax.sim.backends import MjxEngine
     from symjax.sim.explore import plan_interactions, row_seeds
@@ -75,15 +93,25 @@ def measure(name: str, modify, batch: int, points: int, preset: str = "paper") -
     roll = engine.run(qpos, ctrl)
     dt = time.perf_counter() - t0
     steps = batch * points * cfg.sim.n_sub
-    return {
+    final = roll.qpos[:, scene.obj_qpos : scene.obj_qpos + 3]
+    row = {
         "variant": name,
         "batch": batch,
         "steps": steps,
         "seconds": dt,
         "steps_per_s": steps / dt,
         "compile_s": max(first - dt, 0.0),
-        "object_z_mean": float(roll.qpos[:, scene.obj_qpos + 2].mean()),
+        "object_z_mean": float(final[:, 2].mean()),
     }
+    if reference is not None:
+        import numpy as np
+
+        err = np.linalg.norm(final - reference, axis=-1)
+        row |= {
+            "object_shift_mean_m": float(err.mean()),
+            "object_shift_p95_m": float(np.percentile(err, 95)),
+        }
+    return row, final
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -100,13 +128,17 @@ def main(argv: list[str] | None = None) -> None:
     device = str(jax.devices()[0].device_kind)
     base = list(VARIANTS)[0]
     runs = [(base, b) for b in a.batch] + [(n, a.batch[0]) for n in a.variants if n != base]
+    finals = {}
     for name, b in runs:  # the batch sweep as collected first, then the variants at batch[0]
-        row = measure(name, VARIANTS[name], b, a.points) | {"device": device}
+        row, final = measure(name, VARIANTS[name], b, a.points, reference=finals.get(b))
+        row |= {"device": device, "points": a.points}
+        if name == base:
+            finals[b] = final
         with out.open("a") as f:
             f.write(json.dumps(row) + "\n")
         print(
             f"{name:<48} B={b:<6} {row['steps_per_s']:>12,.0f} steps/s  "
-            f"compile {row['compile_s']:.1f} s",
+            f"compile {row['compile_s']:.1f} s  shift {row.get('object_shift_mean_m', 0):.4f} m",
             flush=True,
         )
 

@@ -138,7 +138,7 @@ def test_mjx_profile_variant_changes_only_its_copy():
 
     name = "no constraints: no contacts, no solver (upper bound)"
     flags = build_scene("cube").m.opt.disableflags
-    row = measure(name, VARIANTS[name], batch=2, points=2, preset="debug")
+    row, _ = measure(name, VARIANTS[name], batch=2, points=2, preset="debug")
     from symjax.config import get_config
 
     assert row["steps"] == 2 * 2 * get_config("debug").sim.n_sub and row["steps_per_s"] > 0

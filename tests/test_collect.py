@@ -9,7 +9,7 @@ import pytest
 
 from symjax.cli import main
 from symjax.data import collect as collect_mod
-from symjax.data.collect import collect, shard_plan
+from symjax.data.collect import collect, shard_plan, waves
 from symjax.data.dataset import DatasetError, load_dataset
 
 
@@ -59,29 +59,40 @@ def test_collection_is_deterministic(dataset_dir, small_cfg, tmp_path):
 def test_interrupted_collection_resumes_without_loss_or_duplicates(
     dataset_dir, small_cfg, tmp_path, monkeypatch
 ):
+    # batch 4: two waves of one shard per object ([0, 2], then [1, 3]); the second one dies
+    cfg = dataclasses.replace(small_cfg, collect=dataclasses.replace(small_cfg.collect, batch=4))
     out = tmp_path / "resume"
-    real = collect_mod.explore
+    real = collect_mod.run_wave
     calls = {"n": 0}
 
     def flaky(*args, **kwargs):
         calls["n"] += 1
-        if calls["n"] == 3:
+        if calls["n"] == 2:
             raise KeyboardInterrupt
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(collect_mod, "explore", flaky)
+    monkeypatch.setattr(collect_mod, "run_wave", flaky)
     with pytest.raises(KeyboardInterrupt):
-        collect(small_cfg, out, progress=False)
+        collect(cfg, out, progress=False)
     with pytest.raises(DatasetError, match="complete"):
         load_dataset(out)
     partial = json.loads((out / "manifest.json").read_text())
-    assert [s["index"] for s in partial["shards"]] == [0, 1]
+    assert [s["index"] for s in partial["shards"]] == [0, 2]
     assert not list(out.glob("*.tmp*"))
-    monkeypatch.setattr(collect_mod, "explore", real)
-    collect(small_cfg, out, progress=False)
+    monkeypatch.setattr(collect_mod, "run_wave", real)
+    collect(cfg, out, progress=False)
     a, b = load_dataset(dataset_dir).arrays, load_dataset(out).arrays
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_waves_put_every_object_in_each_physics_call():
+    # (shard index, object, first row, end row): object 0 has three shards, object 1 two
+    todo = [(0, 0, 0, 4), (1, 0, 4, 8), (2, 0, 8, 10), (3, 1, 0, 4), (4, 1, 4, 8)]
+    assert waves(todo, 8) == [[todo[0], todo[1], todo[3], todo[4]], [todo[2]]]
+    assert waves(todo, 3) == [[todo[0], todo[3]], [todo[1], todo[4]], [todo[2]]]
+    assert waves(todo[3:], 100) == [todo[3:]]  # a resumed run: only what is left
+    assert waves([], 8) == []
 
 
 def test_resume_refuses_a_different_config(dataset_dir, small_cfg):

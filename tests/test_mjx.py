@@ -16,13 +16,26 @@ CONTACT_AGREE = 0.9  # fraction of control points with the same pad contact read
 
 
 def _compare(sim_cfg, n_points):
-    scene = build_scene("cube")
-    plan = plan_interactions(scene, sim_cfg, row_seeds(0, 0, 0, 8))
-    idx = [pick(plan, PUSH), pick(plan, PICK_X)]
-    qpos, ctrl = plan["qpos0"][idx], plan["ctrl"][idx][:, :n_points]
-    c = readings(scene, CpuEngine(scene, sim_cfg.n_sub).run(qpos, ctrl).sensordata, 0.5)
-    m = readings(scene, MjxEngine(scene, sim_cfg.n_sub).run(qpos, ctrl).sensordata, 0.5)
-    return c, m
+    """A push and a grasp of the cube and of block_z, run by one MJX engine over both scenes
+    (one compiled rollout, the blocks' arrays stacked), against C MuJoCo on each scene."""
+    scenes = [build_scene("cube"), build_scene("block_z")]
+    qpos, ctrl = [], []
+    for j, scene in enumerate(scenes):
+        plan = plan_interactions(scene, sim_cfg, row_seeds(0, j, 0, 8))
+        idx = [pick(plan, PUSH), pick(plan, PICK_X)]
+        qpos.append(plan["qpos0"][idx])
+        ctrl.append(plan["ctrl"][idx][:, :n_points])
+    qpos, ctrl, which = np.concatenate(qpos), np.concatenate(ctrl), np.array([1, 1, 0, 0])
+    qpos, ctrl = qpos[[2, 3, 0, 1]], ctrl[[2, 3, 0, 1]]  # rows of the two scenes interleaved
+    engine = MjxEngine(scenes, sim_cfg.n_sub)
+    assert engine.groups == [[0, 1]]
+    sens = engine.run(qpos, ctrl, which).sensordata
+    c = [
+        CpuEngine(s, sim_cfg.n_sub).run(qpos[which == j], ctrl[which == j])
+        for j, s in enumerate(scenes)
+    ]
+    c = np.concatenate([c[1].sensordata, c[0].sensordata])  # back in the row order
+    return readings(scenes[0], c, 0.5), readings(scenes[0], sens, 0.5)
 
 
 def _assert_agree(c, m):
@@ -36,8 +49,10 @@ def test_mjx_and_c_agree_on_a_push_and_a_grasp(sim_cfg):
     # 36 of 50 control points: the push is over and the grasped cube is in the air
     c, m = _compare(sim_cfg, 36)
     _assert_agree(c, m)
-    assert m["positions"][1, -1, 2] - m["positions"][1, 0, 2] > 0.04  # MJX lifted it too
-    assert m["contact"][1, -1, 0] == 1.0
+    for grasp in (1, 3):  # MJX lifted block_z and the cube too
+        assert m["positions"][grasp, -1, 2] - m["positions"][grasp, 0, 2] > 0.04
+        assert m["contact"][grasp, -1, 0] == 1.0
+    assert m["positions"][:2, 0, 2].min() > 0.07 > m["positions"][2:, 0, 2].max()
 
 
 @pytest.mark.slow

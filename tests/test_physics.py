@@ -114,6 +114,32 @@ def test_engine_rejects_wrong_shapes(sim_cfg):
         eng.run(scene.home_qpos([0.6, 0])[None], np.full((1, 5, 7), np.nan))
 
 
+def test_one_engine_runs_rows_of_several_scenes_as_each_alone(sim_cfg):
+    """CpuEngine over several scenes (a model per row, chunked) gives each row exactly what an
+    engine of its scene alone gives; `which` is checked."""
+    from symjax.sim.explore import plan_interactions, row_seeds
+
+    scenes = [build_scene(o) for o in ("cube", "ball", "block_z")]
+    plans = [plan_interactions(s, sim_cfg, row_seeds(0, j, 0, 2)) for j, s in enumerate(scenes)]
+    order = np.array([3, 0, 5, 1, 4, 2])  # rows of the scenes interleaved
+    qpos = np.concatenate([p["qpos0"] for p in plans])[order]
+    ctrl = np.concatenate([p["ctrl"][:, :4] for p in plans])[order]
+    which = np.repeat(np.arange(3), 2)[order]
+    eng = CpuEngine(scenes, sim_cfg.n_sub, nthread=2, chunk=4)
+    got = eng.run(qpos, ctrl, which)
+    for i, w in enumerate(which):
+        alone = CpuEngine(scenes[w], sim_cfg.n_sub, nthread=1).run(qpos[i : i + 1], ctrl[i : i + 1])
+        np.testing.assert_array_equal(got.sensordata[i], alone.sensordata[0])
+        np.testing.assert_array_equal(got.qpos[i], alone.qpos[0])
+    assert got.qpos[which == 2, 10].min() > 0.07  # block_z stands 15 cm tall: it was block_z
+    with pytest.raises(BackendError, match="outside the engine's 3 scenes"):
+        eng.run(qpos, ctrl, np.full(6, 3))
+    with pytest.raises(BackendError, match="which must be"):
+        eng.run(qpos, ctrl, which[:2])
+    with pytest.raises(BackendError, match="cannot share an engine"):
+        CpuEngine([scenes[0], build_scene("cube", target_height=0.05)], sim_cfg.n_sub)
+
+
 def test_partial_execution_stops_the_action_and_releases(sim_cfg):
     from symjax.sim.primitives import partial_execution
 

@@ -15,7 +15,7 @@ from symjax.data.dataset import DatasetWriter, load_dataset
 from symjax.data.stats import dataset_stats, format_stats
 from symjax.sharding import make_mesh
 from symjax.sim.backends import make_engine, resolve_backend
-from symjax.sim.explore import explore, row_seeds
+from symjax.sim.explore import plan_interactions, record, row_seeds
 from symjax.sim.primitives import N_PARAMS
 from symjax.sim.scene import build_scene, check_mjx
 
@@ -47,6 +47,41 @@ def shard_plan(cfg: Config) -> list[tuple[int, int, int, int]]:
             plan.append((index, j, lo, min(lo + cfg.collect.shard_size, cfg.collect.per_object)))
             index += 1
     return plan
+
+
+def waves(todo: list[tuple[int, int, int, int]], batch: int) -> list[list[tuple]]:
+    """The pending shards grouped into physics calls: each object's shards in runs of up to
+    `batch` rows (at least one shard), and the k-th run of every object in call k, so that one
+    call holds every object (the mjx engine runs all objects of one compile group in one batch)."""
+    runs: dict[int, list[list[tuple]]] = {}
+    for shard in todo:
+        mine = runs.setdefault(shard[1], [[]])
+        rows = sum(hi - lo for _, _, lo, hi in mine[-1])
+        if mine[-1] and rows + shard[3] - shard[2] > batch:
+            mine.append([])
+        mine[-1].append(shard)
+    n = max((len(r) for r in runs.values()), default=0)
+    return [[s for j in sorted(runs) if k < len(runs[j]) for s in runs[j][k]] for k in range(n)]
+
+
+def run_wave(cfg: Config, scenes, engine, wave: list[tuple]) -> list[tuple[int, dict]]:
+    """Plans, simulates in one engine call and records the shards of one wave -> [(shard index,
+    rows)]."""
+    seeds = [row_seeds(cfg.collect.seed, j, lo, hi) for _, j, lo, hi in wave]
+    plans = [plan_interactions(scenes[w[1]], cfg.sim, s) for w, s in zip(wave, seeds, strict=True)]
+    which = np.concatenate([np.full(hi - lo, j) for _, j, lo, hi in wave])
+    sens = engine.run(
+        np.concatenate([p["qpos0"] for p in plans]),
+        np.concatenate([p["ctrl"] for p in plans]),
+        which,
+    ).sensordata
+    out, lo_row = [], 0
+    for (index, j, lo, hi), plan, s in zip(wave, plans, seeds, strict=True):
+        rows = record(scenes[j], cfg.sim, plan, sens[lo_row : lo_row + hi - lo], s)
+        rows["object"] = np.full(hi - lo, j, np.int32)
+        out.append((index, rows))
+        lo_row += hi - lo
+    return out
 
 
 def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
@@ -83,26 +118,18 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
         desc=f"collect [{backend}]",
         disable=not progress,
     )
-    t0, engines = time.perf_counter(), {}
+    t0, engine = time.perf_counter(), None
     try:
-        for index, j, lo, hi in todo:
-            scene = scenes[j]
-            if j not in engines:
-                engines[j] = make_engine(scene, cfg.sim.n_sub, backend, mesh)
-            rows = explore(
-                scene,
-                engines[j],
-                cfg.sim,
-                row_seeds(cfg.collect.seed, j, lo, hi),
-                cfg.collect.batch,
-                on_batch=bar.update,
-            )
-            rows["object"] = np.full(hi - lo, j, np.int32)
-            writer.write_shard(index, rows)
+        for wave in waves(todo, cfg.collect.batch):
+            if engine is None:  # one engine for every object: mjx compiles once per group
+                engine = make_engine(scenes, cfg.sim.n_sub, backend, mesh)
+            for index, rows in run_wave(cfg, scenes, engine, wave):
+                writer.write_shard(index, rows)
+            bar.update(sum(hi - lo for _, _, lo, hi in wave))
     finally:
         bar.close()
-        for e in engines.values():
-            e.close()
+        if engine is not None:
+            engine.close()
     ds = load_dataset(out, require_complete=False)
     stats = dataset_stats(ds.arrays, ds.objects)
     extra = {

@@ -1,8 +1,9 @@
 """Two physics engines behind one function: `cpu` (C MuJoCo, mujoco.rollout) and `mjx`
 (jit/vmap/scan).
 
-Both take the same initial qpos [B, nq] and the same control-point tensor ctrl [B, T, 7], expand it
-to per-step actuator targets the same way, and return sensordata at the end of every control
+Both take the same initial qpos [B, nq] and the same control-point tensor ctrl [B, T, 7] (and which
+of the engine's scenes each row runs on), expand it to per-step actuator targets the same way, and
+return sensordata at the end of every control
 interval [B, T, nsensordata] plus the final qpos/qvel, so recordings and datasets share one schema.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Sequence
 from typing import Literal
 
 import mujoco
@@ -60,85 +62,184 @@ def resolve_backend(name: str) -> Backend:
     return name  # type: ignore[return-value]
 
 
-def _check(scene: Scene, qpos: np.ndarray, ctrl: np.ndarray) -> None:
-    if qpos.ndim != 2 or qpos.shape[1] != scene.m.nq:
-        raise BackendError(f"qpos must be [B, {scene.m.nq}], got {list(qpos.shape)}")
+def _as_scenes(scenes: Scene | Sequence[Scene]) -> tuple[Scene, ...]:
+    """One scene or several; several must agree on nq, nv and the sensors (rows are stacked)."""
+    out = (scenes,) if isinstance(scenes, Scene) else tuple(scenes)
+    if not out:
+        raise BackendError("an engine needs at least one scene")
+    first = out[0]
+    for s in out[1:]:
+        if (s.m.nq, s.m.nv, s.m.nsensordata, s.sensors) != (
+            first.m.nq,
+            first.m.nv,
+            first.m.nsensordata,
+            first.sensors,
+        ):
+            raise BackendError(
+                f"scenes {first.name!r} and {s.name!r} cannot share an engine: their state "
+                "or sensor layouts differ"
+            )
+    return out
+
+
+def _check(scenes: tuple[Scene, ...], qpos, ctrl, which) -> np.ndarray:
+    """Validates one run's inputs; returns `which` as int indices [B] (all 0 when None)."""
+    nq = scenes[0].m.nq
+    if qpos.ndim != 2 or qpos.shape[1] != nq or len(qpos) == 0:
+        raise BackendError(f"qpos must be [B >= 1, {nq}], got {list(qpos.shape)}")
     if ctrl.ndim != 3 or ctrl.shape[2] != 7 or ctrl.shape[0] != qpos.shape[0]:
         raise BackendError(f"ctrl must be [B={qpos.shape[0]}, T, 7], got {list(ctrl.shape)}")
     if not (np.isfinite(qpos).all() and np.isfinite(ctrl).all()):
         raise BackendError("qpos or ctrl holds NaN or inf")
+    which = np.zeros(len(qpos), np.int64) if which is None else np.asarray(which)
+    if which.shape != (len(qpos),) or not np.issubdtype(which.dtype, np.integer):
+        raise BackendError(f"which must be [B={len(qpos)}] scene indices, got {which!r}")
+    if len(which) and (which.min() < 0 or which.max() >= len(scenes)):
+        raise BackendError(f"which holds indices outside the engine's {len(scenes)} scenes")
+    return which.astype(np.int64)
+
+
+def _gather(groups: list[list[int]], which: np.ndarray, run_group) -> Rollout:
+    """Runs each group's rows with run_group(group index, row indices) -> Rollout and puts the
+    rows back in their order."""
+    parts = []
+    for g, members in enumerate(groups):
+        rows = np.flatnonzero(np.isin(which, members))
+        if len(rows):
+            parts.append((rows, run_group(g, rows)))
+    order = np.argsort(np.concatenate([rows for rows, _ in parts]), kind="stable")
+    return Rollout(
+        *(np.concatenate([getattr(r, f) for _, r in parts])[order] for f in Rollout.__annotations__)
+    )
 
 
 class CpuEngine:
-    """C MuJoCo over all threads through mujoco.rollout; one persistent thread pool."""
+    """C MuJoCo over all threads through mujoco.rollout; one persistent thread pool.
 
-    def __init__(self, scene: Scene, n_sub: int, nthread: int | None = None):
-        self.scene, self.n_sub = scene, n_sub
+    Several scenes of one size signature run in one rollout call (a model per row); rows go in
+    chunks of `chunk` so the per-step state mujoco.rollout returns stays a few hundred MB.
+    """
+
+    def __init__(
+        self,
+        scenes: Scene | Sequence[Scene],
+        n_sub: int,
+        nthread: int | None = None,
+        chunk: int = 512,
+    ):
+        self.scenes, self.n_sub, self.chunk = _as_scenes(scenes), n_sub, chunk
+        self.scene = self.scenes[0]
         self.nthread = nthread or os.cpu_count() or 1
-        self._datas = [mujoco.MjData(scene.m) for _ in range(self.nthread)]
-        self._pool = mujoco.rollout.Rollout(nthread=self.nthread)
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        sig = [getattr(s.m, "signature", i) for i, s in enumerate(self.scenes)]
+        self.groups = [[i for i, x in enumerate(sig) if x == v] for v in dict.fromkeys(sig)]
+        # MjData per thread per group: mujoco.rollout needs datas sized for the group's models
+        self._datas = [
+            [mujoco.MjData(self.scenes[g[0]].m) for _ in range(self.nthread)] for g in self.groups
+        ]
+        self._init = [mujoco.MjData(s.m) for s in self.scenes]
+        self._pool = mujoco.rollout.Rollout(nthread=self.nthread)
 
-    def initial_state(self, qpos: np.ndarray) -> np.ndarray:
-        m, d = self.scene.m, self._datas[0]
-        out = np.empty((qpos.shape[0], mujoco.mj_stateSize(m, self._spec)))
-        for i, q in enumerate(qpos):
+    def initial_state(self, qpos: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
+        """Full physics states [B, nstate] with qpos [B, nq] on scene which[i] (default 0)."""
+        which = np.zeros(len(qpos), np.int64) if which is None else which
+        out = np.empty((qpos.shape[0], mujoco.mj_stateSize(self.scene.m, self._spec)))
+        for i, (q, w) in enumerate(zip(qpos, which, strict=True)):
+            m, d = self.scenes[w].m, self._init[w]
             mujoco.mj_resetData(m, d)
             d.qpos[:] = q
             mujoco.mj_getState(m, d, out[i], self._spec)
         return out
 
-    def run(self, qpos: np.ndarray, ctrl: np.ndarray) -> Rollout:
+    def run(self, qpos: np.ndarray, ctrl: np.ndarray, which=None) -> Rollout:
+        """ctrl [B, T, 7] from qpos [B, nq]; row i on scene which[i] (default all scene 0)."""
         qpos, ctrl = np.asarray(qpos, np.float64), np.asarray(ctrl, np.float64)
-        _check(self.scene, qpos, ctrl)
-        m = self.scene.m
-        state, sens = self._pool.rollout(
-            m, self._datas, self.initial_state(qpos), expand_ctrl(ctrl, self.n_sub)
+        which = _check(self.scenes, qpos, ctrl, which)
+        return _gather(
+            self.groups, which, lambda g, rows: self._run_group(g, rows, qpos, ctrl, which)
         )
-        at_points = sens[:, self.n_sub - 1 :: self.n_sub]
-        last = state[:, -1]
+
+    def _run_group(self, g, rows, qpos, ctrl, which) -> Rollout:
+        m0 = self.scenes[self.groups[g][0]].m
+        parts = []
+        for lo in range(0, len(rows), self.chunk):
+            r = rows[lo : lo + self.chunk]
+            models = [self.scenes[w].m for w in which[r]]
+            state, sens = self._pool.rollout(
+                models if len(self.groups[g]) > 1 else m0,
+                self._datas[g],
+                self.initial_state(qpos[r], which[r]),
+                expand_ctrl(ctrl[r], self.n_sub),
+            )
+            last = state[:, -1]
+            parts.append(
+                Rollout(
+                    sens[:, self.n_sub - 1 :: self.n_sub],
+                    last[:, 1 : 1 + m0.nq].copy(),
+                    last[:, 1 + m0.nq : 1 + m0.nq + m0.nv].copy(),
+                )
+            )
         return Rollout(
-            at_points, last[:, 1 : 1 + m.nq].copy(), last[:, 1 + m.nq : 1 + m.nq + m.nv].copy()
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in Rollout.__annotations__)
         )
 
     def close(self) -> None:
         self._pool.close()
 
 
-# (id(scene), n_sub) -> (scene, jitted rollout): one compile per scene and shape
+# (ids of a group's scenes, n_sub) -> (scenes, jitted rollout): one compile per group and shape
 _MJX_FNS: dict = {}
 
 
 class MjxEngine:
     """MJX (impl jax): jit(vmap(scan over control points(scan over substeps(mjx.step)))).
 
-    The model is closed over as a constant (MJX_NOTES: 16x faster than passing it as an argument),
-    and one compiled function serves every engine and batch of the same scene and size. With a
+    Scenes whose MJX models differ only in arrays (symjax.sim.stack: the cube and the blocks)
+    share one compiled rollout, each row selecting its scene's arrays, so one call fills the GPU
+    with all of them. The model is closed over as a constant (MJX_NOTES: 16x faster than passing
+    it as an argument), and one compiled function serves every engine of the same scenes. With a
     mesh of several devices the batch is split over its "data" axis (padded to a multiple of the
     device count); the scenes are independent, so each device runs its shard alone (the only
     collectives are one-boolean all-reduces of the solver's vmapped while-loop conditions).
     """
 
-    def __init__(self, scene: Scene, n_sub: int, mesh=None):
-        self.scene, self.n_sub, self.mesh = scene, n_sub, mesh
-        key = (id(scene), n_sub)
-        if key not in _MJX_FNS:  # the scene is kept in the value so its id stays unique
-            _MJX_FNS[key] = (scene, self._build(scene, n_sub))
-        self._fn = _MJX_FNS[key][1]
+    def __init__(self, scenes: Scene | Sequence[Scene], n_sub: int, mesh=None):
+        from symjax.sim import stack
+
+        self.scenes, self.n_sub, self.mesh = _as_scenes(scenes), n_sub, mesh
+        self.scene = self.scenes[0]
+        mxs = [self._put(s) for s in self.scenes]
+        self.groups = stack.groups(mxs)
+        self._fns = []
+        for members in self.groups:
+            key = (tuple(id(self.scenes[i]) for i in members), n_sub)
+            if key not in _MJX_FNS:  # the scenes are kept in the value so their ids stay unique
+                fn = self._build([mxs[i] for i in members], n_sub)
+                _MJX_FNS[key] = ([self.scenes[i] for i in members], fn)
+            self._fns.append(_MJX_FNS[key][1])
 
     @staticmethod
-    def _build(scene: Scene, n_sub: int):
+    def _put(scene: Scene):
+        from mujoco import mjx
+
+        try:
+            return mjx.put_model(scene.m, impl="jax")
+        except NotImplementedError as exc:
+            raise BackendError(f"MJX cannot simulate object {scene.name!r}: {exc}") from None
+
+    @staticmethod
+    def _build(mxs: list, n_sub: int):
         import jax
         import jax.numpy as jnp
         from mujoco import mjx
 
-        try:
-            mx = mjx.put_model(scene.m, impl="jax")
-        except NotImplementedError as exc:
-            raise BackendError(f"MJX cannot simulate object {scene.name!r}: {exc}") from None
-        dx0 = mjx.make_data(mx)
+        from symjax.sim import stack
 
-        def one(qpos, ctrl):  # single scene: qpos [nq], ctrl [T, 7]
+        model, stacked = stack.stack(mxs)
+        dx0 = mjx.make_data(mxs[0])
+
+        def one(k, qpos, ctrl):  # single scene: k [] (within the group), qpos [nq], ctrl [T, 7]
+            mx = stack.select(model, stacked, k)
             steps = expand_ctrl(ctrl, n_sub, xp=jnp).reshape(ctrl.shape[0], n_sub, -1)
 
             def substep(dx, u):
@@ -155,24 +256,37 @@ class MjxEngine:
 
         return jax.jit(jax.vmap(one))
 
-    def run(self, qpos: np.ndarray, ctrl: np.ndarray) -> Rollout:
-        _check(self.scene, np.asarray(qpos), np.asarray(ctrl))
+    def run(self, qpos: np.ndarray, ctrl: np.ndarray, which=None) -> Rollout:
+        """ctrl [B, T, 7] from qpos [B, nq]; row i on scene which[i] (default all scene 0)."""
+        which = _check(self.scenes, np.asarray(qpos), np.asarray(ctrl), which)
         qpos, ctrl = np.asarray(qpos, np.float32), np.asarray(ctrl, np.float32)
-        if self.mesh is not None and self.mesh.size > 1:
-            from symjax.sharding import shard_batch, to_host, unpad  # jax only when used
 
-            args, n = shard_batch((qpos, ctrl), self.mesh)
-            return Rollout(*unpad(to_host(self._fn(*args)), n))
-        sens, qp, qv = self._fn(qpos, ctrl)
-        return Rollout(np.asarray(sens), np.asarray(qp), np.asarray(qv))
+        def run_group(g, rows):
+            # padded (with copies of the first row) to a power of two: one compile serves
+            # batches of 513..1024 rows, say, instead of one compile per batch size
+            n = len(rows)
+            padded = np.concatenate([rows, np.full((1 << (n - 1).bit_length()) - n, rows[0])])
+            k = np.searchsorted(self.groups[g], which[padded]).astype(np.int32)
+            args = (k, qpos[padded], ctrl[padded])
+            if self.mesh is not None and self.mesh.size > 1:
+                from symjax.sharding import shard_batch, to_host  # jax only when used
+
+                args, _ = shard_batch(args, self.mesh)
+                out = to_host(self._fns[g](*args))
+            else:
+                out = self._fns[g](*args)
+            return Rollout(*(np.asarray(x)[:n] for x in out))
+
+        return _gather(self.groups, which, run_group)
 
     def close(self) -> None:
         pass
 
 
-def make_engine(scene: Scene, n_sub: int, backend: str = "auto", mesh=None):
-    """The engine for `backend` (auto | cpu | mjx) on this scene. `mesh` (symjax.sharding) spreads
-    the mjx batch over JAX devices; the cpu engine ignores it (mujoco.rollout uses all threads)."""
+def make_engine(scene: Scene | Sequence[Scene], n_sub: int, backend: str = "auto", mesh=None):
+    """The engine for `backend` (auto | cpu | mjx) on this scene (or these scenes). `mesh`
+    (symjax.sharding) spreads the mjx batch over JAX devices; the cpu engine ignores it
+    (mujoco.rollout uses all threads)."""
     kind = resolve_backend(backend)
     return CpuEngine(scene, n_sub) if kind == "cpu" else MjxEngine(scene, n_sub, mesh)
 

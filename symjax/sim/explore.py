@@ -71,18 +71,10 @@ def plan_interactions(scene: Scene, cfg: SimConfig, seeds: np.ndarray) -> dict[s
     }
 
 
-def explore(scene: Scene, engine, cfg: SimConfig, seeds: np.ndarray, batch: int, on_batch=None):
-    """Plan, simulate (in physics batches of `batch`) and record interactions -> dataset rows
-    (dict of arrays per DESIGN.md, less `object`). on_batch(n) is called after each physics
-    batch."""
-    plan = plan_interactions(scene, cfg, seeds)
-    sens = []
-    for lo in range(0, len(seeds), batch):
-        sl = slice(lo, lo + batch)
-        sens.append(engine.run(plan["qpos0"][sl], plan["ctrl"][sl]).sensordata)
-        if on_batch is not None:
-            on_batch(len(plan["qpos0"][sl]))
-    rec = readings(scene, np.concatenate(sens), cfg.contact_threshold)
+def record(scene: Scene, cfg: SimConfig, plan: dict, sensordata: np.ndarray, seeds) -> dict:
+    """Dataset rows (dict of arrays per DESIGN.md, less `object`) from a plan and the sensordata
+    [N, T, ns] its interactions produced on `scene`."""
+    rec = readings(scene, sensordata, cfg.contact_threshold)
     depth = depth_images(scene, plan["qpos0"], cfg.camera_height, cfg.depth_size, cfg.camera_fovy)
     return {
         "depth": depth,
@@ -94,3 +86,16 @@ def explore(scene: Scene, engine, cfg: SimConfig, seeds: np.ndarray, batch: int,
         "params": plan["params"],
         "seed": np.asarray(seeds, np.int64),
     }
+
+
+def explore(scene: Scene, engine, cfg: SimConfig, seeds: np.ndarray, batch: int, on_batch=None):
+    """Plan, simulate (in physics batches of `batch`) and record interactions of one scene ->
+    dataset rows. on_batch(n) is called after each physics batch."""
+    plan = plan_interactions(scene, cfg, seeds)
+    sens = []
+    for lo in range(0, len(seeds), batch):
+        sl = slice(lo, lo + batch)
+        sens.append(engine.run(plan["qpos0"][sl], plan["ctrl"][sl]).sensordata)
+        if on_batch is not None:
+            on_batch(len(plan["qpos0"][sl]))
+    return record(scene, cfg, plan, np.concatenate(sens), seeds)
