@@ -103,8 +103,10 @@ def test_train_variant_and_cnmp_on_devices_equal_one_device(tmp_path, mode, batc
 def test_mjx_collection_gives_the_same_dataset_on_devices(tmp_path):
     """The sampled interactions and depth images are identical; the simulated outcomes agree as
     closely as MJX agrees with itself when only the batch size changes on one device (float
-    rounding differs with the per-device shape and contacts amplify it: 6 mm measured on these
-    rows for batch 4 vs 4 x batch 1), so they get test_mjx's MJX-vs-C tolerances."""
+    rounding differs with the per-device shape and contacts amplify it: on these rows 6 mm for
+    batch 4 vs 4 x batch 1, 4.7 mm for batch 8 (5 rows padded) vs 5 x batch 1, and 12.5 mm for
+    one device vs 4 devices since batches are padded to powers of two), so they get twice
+    test_mjx's MJX-vs-C position tolerance; a row out of place would be off by tens of cm."""
     from symjax.data.dataset import load_dataset
 
     argv = ["-m", "symjax.cli", "collect", "--preset", "debug", "--backend", "mjx", "--quiet"]
@@ -117,6 +119,6 @@ def test_mjx_collection_gives_the_same_dataset_on_devices(tmp_path):
     a, b = one.arrays, many.arrays
     for key in ("depth", "actions", "init_pos", "object", "primitive", "params", "seed"):
         np.testing.assert_array_equal(b[key], a[key], err_msg=key)
-    assert np.abs(b["positions"] - a["positions"]).max() < 0.01  # m
+    assert np.abs(b["positions"] - a["positions"]).max() < 0.02  # m
     assert np.abs(b["effects"][..., 3:6] - a["effects"][..., 3:6]).mean() < 2.0  # N
     assert (b["effects"][..., 6] == a["effects"][..., 6]).mean() >= 0.9  # pad contact

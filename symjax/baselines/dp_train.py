@@ -25,6 +25,7 @@ from symjax.baselines.dp_schedule import add_noise, alphas_cumprod, ema_decay, e
 from symjax.config import Config, DiffusionConfig
 from symjax.data.dataset import Dataset
 from symjax.models.diffusion import DiffusionPolicyNet
+from symjax.train.ckpt import restore
 from symjax.train.cnmp_loop import _truncate_metrics
 from symjax.train.data import make_splits
 from symjax.train.loop import TrainingError
@@ -146,7 +147,7 @@ def train_dp(
             "step": jax.ShapeDtypeStruct((), jnp.int32),
             "epoch": 0,
         }
-        state = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore(template))
+        state = restore(mgr, mgr.latest_step(), template)
         start = int(state.pop("epoch"))
     else:
         graphdef, params, rest = nnx.split(build_net(cfg), nnx.Param, ...)

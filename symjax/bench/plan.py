@@ -41,6 +41,7 @@ def load_trained(agent_dir: Path):
     import orbax.checkpoint as ocp
     from flax import nnx
 
+    from symjax.train.ckpt import restore, saved_tree
     from symjax.train.data import Norm, Splits
     from symjax.train.loop import Trained, build_model
 
@@ -54,34 +55,15 @@ def load_trained(agent_dir: Path):
     step = last.latest_step()
     if step is None:
         return None, f"{run / 'ckpt' / 'last'} holds no checkpoint"
-    meta = ocp.StandardCheckpointer().metadata(
-        (run / "ckpt" / "last" / str(step) / "default").resolve()
-    )
-    seeds = int(meta.item_metadata["best_val"].shape[0])
+    seeds = int(saved_tree(last.directory, step)["best_val"].shape[0])
     # shapes only (eval_shape), and one jit for the fixed non-parameter state: eager init would
     # compile every initializer separately
     graphdef, p1, _ = nnx.split(nnx.eval_shape(lambda: build_model(cfg, "ours", 0)), nnx.Param, ...)
     rest = jax.jit(lambda: nnx.split(build_model(cfg, "ours", 0), nnx.Param, ...)[2])()
     params = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds,) + x.shape, x.dtype), p1)
-    template = {
-        "params": params,
-        # the saved optimizer tree as the checkpoint describes it: only params are used here, and
-        # a checkpoint written by another optax/orbax version may spell empty states differently
-        "opt_state": jax.tree.map(
-            lambda m: jax.ShapeDtypeStruct(m.shape, m.dtype), meta.item_metadata["opt_state"]
-        ),
-        "best_params": params,
-        "best_val": np.full(seeds, np.inf, np.float32),
-        "epoch": 0,
-    }
-    here = jax.sharding.SingleDeviceSharding(jax.devices()[0])  # wherever it was saved (a GPU)
-    template = jax.tree.map(
-        lambda x: jax.ShapeDtypeStruct(
-            np.shape(x), getattr(x, "dtype", np.asarray(x).dtype), sharding=here
-        ),
-        template,
-    )
-    state = last.restore(step, args=ocp.args.StandardRestore(template))
+    # only the parameters: the optimizer state is not needed to plan
+    template = {"params": params, "best_params": params, "best_val": np.zeros(seeds, np.float32)}
+    state = restore(last, step, template)
     best = np.isfinite(np.asarray(state["best_val"])).all()
     splits = json.loads((run / "splits.json").read_text())
     trained = Trained(

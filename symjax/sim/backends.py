@@ -64,7 +64,7 @@ def resolve_backend(name: str) -> Backend:
 
 def _as_scenes(scenes: Scene | Sequence[Scene]) -> tuple[Scene, ...]:
     """One scene or several; several must agree on nq, nv and the sensors (rows are stacked)."""
-    out = (scenes,) if isinstance(scenes, Scene) else tuple(scenes)
+    out = tuple(scenes) if isinstance(scenes, (list, tuple)) else (scenes,)
     if not out:
         raise BackendError("an engine needs at least one scene")
     first = out[0]

@@ -28,6 +28,7 @@ from symjax.models.cnmp import (
     random_batches,
 )
 from symjax.sharding import make_mesh, replicate
+from symjax.train.ckpt import restore
 from symjax.train.loop import TrainingError, resolve_epoch_mode
 
 ARM = slice(0, 6)  # the UR10e joints (rad); index 6 is the gripper opening (m)
@@ -204,7 +205,7 @@ def train_cnmp(
     )
     if mgr.latest_step() is not None:
         template = {"params": params, "opt_state": opt_state, "epoch": 0}
-        state = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore(template))
+        state = restore(mgr, mgr.latest_step(), template)
         params, opt_state, start = state["params"], state["opt_state"], int(state["epoch"])
     _truncate_metrics(out / "metrics.jsonl", start)
 

@@ -20,6 +20,7 @@ from symjax.config import Config
 from symjax.data.dataset import Dataset
 from symjax.models.effect_net import EffectNet
 from symjax.sharding import make_mesh, replicate
+from symjax.train.ckpt import restore
 from symjax.train.data import Norm, Splits, make_splits, model_inputs
 from symjax.train.losses import ALL_CHANNELS, FORCE_CONTACT
 from symjax.train.step import epoch_plan, make_epoch_fn, make_predict_fn, make_step_fn
@@ -177,7 +178,7 @@ def train_variant(
         "epoch": 0,
     }
     if last_mgr.latest_step() is not None:
-        state = last_mgr.restore(last_mgr.latest_step(), args=ocp.args.StandardRestore(template))
+        state = restore(last_mgr, last_mgr.latest_step(), template)
         params, opt_state = state["params"], state["opt_state"]
         best_params, best_val = state["best_params"], np.asarray(state["best_val"])
         start = int(state["epoch"])

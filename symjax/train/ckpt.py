@@ -1,0 +1,85 @@
+"""Restoring orbax checkpoints written on another device or by another optax/orbax version."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that does not hold what the caller's template describes."""
+
+
+def _name(k) -> str:
+    for attr in ("key", "name", "idx"):
+        if hasattr(k, attr):
+            return str(getattr(k, attr))
+    return str(k)
+
+
+def _by_path(tree) -> dict[str, object]:
+    """Leaves keyed by their path spelled as 'a/0/count': a namedtuple field, a dict key and an
+    nnx attribute of one name read the same, so trees saved as lists and dicts still match."""
+    leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
+    return {"/".join(_name(k) for k in path): leaf for path, leaf in leaves}
+
+
+def saved_tree(directory: str | Path, step: int):
+    """The item metadata (a tree of array and scalar metadata) of checkpoint `step` in a
+    CheckpointManager directory."""
+    path = (Path(directory) / str(step) / "default").resolve()
+    return ocp.StandardCheckpointer().metadata(path).item_metadata
+
+
+def restore(mgr: ocp.CheckpointManager, step: int, template, keys=None):
+    """Checkpoint `step` of `mgr` in the structure of `template` (a tree of arrays, shapes or
+    Python scalars; only its top-level `keys` when given).
+
+    The checkpoint is read in the structure it was saved in, every array onto this process's
+    first device (the writer may have been a GPU), and its leaves are then matched to the
+    template's by path: empty optimizer states spelled differently by another optax version
+    (`EmptyState()` or None) have no leaves and so do not matter. A template leaf that is a
+    sharded jax.Array gets its sharding back (replicated training state). Raises CheckpointError
+    naming the first leaf that is missing or has another shape.
+    """
+    meta = saved_tree(mgr.directory, step)
+    keys = list(template) if keys is None else list(keys)
+    missing = [k for k in keys if k not in meta]
+    if missing:
+        raise CheckpointError(f"{mgr.directory}/{step}: checkpoint lacks {missing}")
+    here = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    read = {
+        k: jax.tree.map(lambda m: jax.ShapeDtypeStruct(tuple(m.shape), m.dtype, sharding=here), v)
+        for k, v in meta.items()  # all of it: this orbax restores no subset
+    }
+    state = mgr.restore(step, args=ocp.args.StandardRestore(read))
+    return {k: _conform(state[k], template[k], f"{mgr.directory}/{step}: {k}") for k in keys}
+
+
+def _conform(saved, template, where: str):
+    got = _by_path(saved)
+    paths, treedef = jax.tree_util.tree_flatten_with_path(template)
+    out = []
+    for path, t in paths:
+        name = "/".join(_name(k) for k in path)
+        if name not in got:
+            raise CheckpointError(f"{where}: the checkpoint has no {name!r} (another model?)")
+        a = got[name]
+        if np.shape(a) != np.shape(t):
+            raise CheckpointError(
+                f"{where}: {name!r} is {list(np.shape(a))} in the checkpoint, "
+                f"{list(np.shape(t))} here (another config?)"
+            )
+        if isinstance(t, jax.Array) and not isinstance(
+            t.sharding, jax.sharding.SingleDeviceSharding
+        ):
+            a = jax.device_put(a, t.sharding)
+        elif isinstance(t, (int, float)) and not isinstance(t, bool):
+            a = type(t)(np.asarray(a))
+        elif isinstance(t, np.ndarray):
+            a = np.asarray(a)
+        out.append(a)
+    return jax.tree_util.tree_unflatten(treedef, out)
