@@ -27,6 +27,12 @@ def _newton(iters: int):
     return f
 
 
+def _ls4(m):
+    # MJX runs the line search as a scan of ls_iterations lax.conds: under vmap each cond is a
+    # select, so all of them run every Newton iteration, converged or not
+    m.opt.ls_iterations = 4
+
+
 def _pyramidal(m):
     m.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
 
@@ -59,6 +65,7 @@ VARIANTS = {
     "as collected (Newton 10/10, elliptic, condim 4)": None,
     "tolerance 1e-6": _tolerance,
     "gripper ignores table": _gripper_ignores_table,
+    "line search 4 (Newton 10)": _ls4,
     "Newton 4/4": _newton(4),
     "Newton 2/2": _newton(2),
     "pyramidal cone": _pyramidal,

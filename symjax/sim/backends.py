@@ -108,9 +108,15 @@ def _gather(groups: list[list[int]], which: np.ndarray, run_group) -> Rollout:
         if len(rows):
             parts.append((rows, run_group(g, rows)))
     order = np.argsort(np.concatenate([rows for rows, _ in parts]), kind="stable")
-    return Rollout(
-        *(np.concatenate([getattr(r, f) for _, r in parts])[order] for f in Rollout.__annotations__)
+    return _concat([r for _, r in parts], order)
+
+
+def _concat(rolls: list[Rollout], order: np.ndarray | None = None) -> Rollout:
+    """Rollouts stacked along the batch (then reordered by `order`)."""
+    fields = (
+        np.concatenate([getattr(r, f.name) for r in rolls]) for f in dataclasses.fields(Rollout)
     )
+    return Rollout(*(a if order is None else a[order] for a in fields))
 
 
 class CpuEngine:
@@ -179,9 +185,7 @@ class CpuEngine:
                     last[:, 1 + m0.nq : 1 + m0.nq + m0.nv].copy(),
                 )
             )
-        return Rollout(
-            *(np.concatenate([getattr(p, f) for p in parts]) for f in Rollout.__annotations__)
-        )
+        return _concat(parts)
 
     def close(self) -> None:
         self._pool.close()
