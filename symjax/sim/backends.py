@@ -99,16 +99,18 @@ def _check(scenes: tuple[Scene, ...], qpos, ctrl, which) -> np.ndarray:
     return which.astype(np.int64)
 
 
-def _gather(groups: list[list[int]], which: np.ndarray, run_group) -> Rollout:
-    """Runs each group's rows with run_group(group index, row indices) -> Rollout and puts the
-    rows back in their order."""
-    parts = []
-    for g, members in enumerate(groups):
-        rows = np.flatnonzero(np.isin(which, members))
-        if len(rows):
-            parts.append((rows, run_group(g, rows)))
-    order = np.argsort(np.concatenate([rows for rows, _ in parts]), kind="stable")
-    return _concat([r for _, r in parts], order)
+def _gather(groups: list[list[int]], which: np.ndarray, run_group, fetch=None) -> Rollout:
+    """Runs each group's rows with run_group(group index, row indices) and puts the rows back in
+    their order. With `fetch`, run_group may return work in flight (JAX dispatches
+    asynchronously) and fetch(output, n rows) -> Rollout collects it after every group has been
+    started, so that the device runs one group while the host compiles the next."""
+    todo = [(g, np.flatnonzero(np.isin(which, members))) for g, members in enumerate(groups)]
+    todo = [(g, rows) for g, rows in todo if len(rows)]
+    started = [run_group(g, rows) for g, rows in todo]
+    if fetch is not None:
+        started = [fetch(out, len(rows)) for (_, rows), out in zip(todo, started, strict=True)]
+    order = np.argsort(np.concatenate([rows for _, rows in todo]), kind="stable")
+    return _concat(started, order)
 
 
 def _concat(rolls: list[Rollout], order: np.ndarray | None = None) -> Rollout:
@@ -273,15 +275,17 @@ class MjxEngine:
             k = np.searchsorted(self.groups[g], which[padded]).astype(np.int32)
             args = (k, qpos[padded], ctrl[padded])
             if self.mesh is not None and self.mesh.size > 1:
-                from symjax.sharding import shard_batch, to_host  # jax only when used
+                from symjax.sharding import shard_batch  # jax only when used
 
                 args, _ = shard_batch(args, self.mesh)
-                out = to_host(self._fns[g](*args))
-            else:
-                out = self._fns[g](*args)
-            return Rollout(*(np.asarray(x)[:n] for x in out))
+            return self._fns[g](*args)  # dispatched, not waited for
 
-        return _gather(self.groups, which, run_group)
+        def fetch(out, n):
+            from symjax.sharding import to_host
+
+            return Rollout(*(x[:n] for x in to_host(out)))
+
+        return _gather(self.groups, which, run_group, fetch)
 
     def close(self) -> None:
         pass
