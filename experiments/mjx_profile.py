@@ -76,7 +76,13 @@ VARIANTS = {
 
 
 def measure(
-    name: str, modify, batch: int, points: int, preset: str = "paper", reference=None
+    name: str,
+    modify,
+    batch: int,
+    points: int,
+    preset: str = "paper",
+    reference=None,
+    impl: str = "jax",
 ) -> tuple[dict, object]:
     """One variant's row, and its final object positions [batch, 3]; with `reference` (those of
     the settings as collected, same batch) the row says how far the variant's objects end up."""
@@ -92,7 +98,7 @@ def measure(
         modify(scene.m)
     plan = plan_interactions(scene, cfg.sim, row_seeds(cfg.collect.seed, 0, 0, batch))
     qpos, ctrl = plan["qpos0"], plan["ctrl"][:, :points]
-    engine = MjxEngine(scene, cfg.sim.n_sub)
+    engine = MjxEngine(scene, cfg.sim.n_sub, impl=impl)
     t0 = time.perf_counter()
     engine.run(qpos, ctrl)
     first = time.perf_counter() - t0
@@ -129,6 +135,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batch", type=int, nargs="+", default=[4096])
     ap.add_argument("--points", type=int, default=10, help="control points per interaction")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--impl", default="jax", choices=["jax", "warp"], help="MJX implementation")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -137,8 +144,10 @@ def main(argv: list[str] | None = None) -> None:
     runs = [(base, b) for b in a.batch] + [(n, a.batch[0]) for n in a.variants if n != base]
     finals = {}
     for name, b in runs:  # the batch sweep as collected first, then the variants at batch[0]
-        row, final = measure(name, VARIANTS[name], b, a.points, reference=finals.get(b))
-        row |= {"device": device, "points": a.points}
+        row, final = measure(
+            name, VARIANTS[name], b, a.points, reference=finals.get(b), impl=a.impl
+        )
+        row |= {"device": device, "points": a.points, "impl": a.impl}
         if name == base:
             finals[b] = final
         with out.open("a") as f:

@@ -228,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     def common(sp, out_default):
         sp.add_argument("--preset", default="quick", choices=["debug", "quick", "paper"])
         sp.add_argument("--out", default=out_default)
-        sp.add_argument("--backend", choices=["auto", "cpu", "mjx"], default=None)
+        sp.add_argument("--backend", choices=["auto", "cpu", "mjx", "mjx-warp"], default=None)
         sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
     def devices_flag(sp):
@@ -324,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("what", choices=["collect", "train", "plan", "all"])
     b.add_argument("--machine", default=None, help="name for the JSON file (default: derived)")
     b.add_argument("--batches", type=int, nargs="+", default=None)
-    b.add_argument("--backends", nargs="+", default=None, choices=["cpu", "mjx"])
+    b.add_argument("--backends", nargs="+", default=None, choices=["cpu", "mjx", "mjx-warp"])
     b.add_argument("--sweep-only", action="store_true", help="skip timing the preset's dataset")
     b.add_argument("--agent", default=None, help="plan: dir with library.npz (default: trained)")
     b.add_argument("--data", default=None, help="plan: dataset to train a missing agent on")

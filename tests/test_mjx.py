@@ -59,3 +59,34 @@ def test_mjx_and_c_agree_on_a_push_and_a_grasp(sim_cfg):
 def test_mjx_and_c_agree_over_whole_primitives(sim_cfg):
     c, m = _compare(sim_cfg, sim_cfg.T)
     _assert_agree(c, m)
+
+
+@pytest.mark.slow
+def test_mjx_warp_and_c_agree_on_a_push_and_a_grasp(sim_cfg):
+    """backend mjx-warp (MuJoCo Warp kernels; needs warp-lang) against C MuJoCo, cube and ball
+    in one engine (one rollout each, batch padded to a power of two)."""
+    pytest.importorskip("warp")
+    from symjax.sim.backends import make_engine
+
+    scenes = [build_scene("cube"), build_scene("ball")]
+    qpos, ctrl = [], []
+    for j, scene in enumerate(scenes):
+        plan = plan_interactions(scene, sim_cfg, row_seeds(0, j, 0, 8))
+        idx = [pick(plan, PUSH), pick(plan, PICK_X)]
+        qpos.append(plan["qpos0"][idx])
+        ctrl.append(plan["ctrl"][idx][:, :36])
+    qpos, ctrl, which = np.concatenate(qpos), np.concatenate(ctrl), np.array([0, 0, 1, 1])
+    engine = make_engine(scenes, sim_cfg.n_sub, "mjx-warp")
+    assert engine.groups == [[0], [1]]
+    sens = engine.run(qpos[:3], ctrl[:3], which[:3]).sensordata  # 3 rows: padded to 2 + 1
+    c = np.concatenate(
+        [
+            CpuEngine(s, sim_cfg.n_sub)
+            .run(qpos[:3][which[:3] == j], ctrl[:3][which[:3] == j])
+            .sensordata
+            for j, s in enumerate(scenes)
+        ]
+    )
+    c, m = readings(scenes[0], c, 0.5), readings(scenes[0], sens, 0.5)
+    _assert_agree(c, m)
+    assert m["positions"][1, -1, 2] - m["positions"][1, 0, 2] > 0.04  # lifted the cube

@@ -42,7 +42,7 @@ def bench_collect(cfg: Config, batches: list[int], backends: list[str], obj: str
             t0 = time.perf_counter()
             engine.run(plan["qpos0"], plan["ctrl"])  # compiles (mjx) / warms the pool (cpu)
             first = time.perf_counter() - t0
-            reps = 1 if backend == "mjx" or b >= 256 else 3
+            reps = 1 if backend.startswith("mjx") or b >= 256 else 3
             t0 = time.perf_counter()
             for _ in range(reps):
                 engine.run(plan["qpos0"], plan["ctrl"])
@@ -54,7 +54,7 @@ def bench_collect(cfg: Config, batches: list[int], backends: list[str], obj: str
                     "seconds": dt,
                     "steps_per_s": b * steps_per / dt,
                     "interactions_per_s": b / dt,
-                    "compile_s": max(first - dt, 0.0) if backend == "mjx" else 0.0,
+                    "compile_s": max(first - dt, 0.0) if backend.startswith("mjx") else 0.0,
                 }
             )
         best = max(rows, key=lambda r: r["interactions_per_s"])

@@ -89,7 +89,7 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
     backend = resolve_backend(cfg.collect.backend)
     scenes = [build_scene(o) for o in cfg.collect.objects]  # bad names fail here, before any I/O
     mesh = None
-    if backend == "mjx":  # the interaction batch is split over these JAX devices
+    if backend.startswith("mjx"):  # the interaction batch is split over these JAX devices
         mesh = make_mesh(cfg.devices)
         for s in scenes:
             check_mjx(s)

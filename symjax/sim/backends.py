@@ -20,7 +20,8 @@ import numpy as np
 
 from symjax.sim.scene import Scene
 
-Backend = Literal["cpu", "mjx"]
+Backend = Literal["cpu", "mjx", "mjx-warp"]
+BACKENDS = ("auto", "cpu", "mjx", "mjx-warp")
 
 
 class BackendError(RuntimeError):
@@ -57,8 +58,15 @@ def resolve_backend(name: str) -> Backend:
         import jax
 
         return "mjx" if any(d.platform == "gpu" for d in jax.devices()) else "cpu"
-    if name not in ("cpu", "mjx"):
-        raise BackendError(f"unknown backend {name!r}: choose auto, cpu or mjx")
+    if name not in BACKENDS:
+        raise BackendError(f"unknown backend {name!r}: choose {', '.join(BACKENDS)}")
+    if name == "mjx-warp":
+        from mujoco.mjx import warp as mjx_warp
+
+        if not mjx_warp.WARP_INSTALLED:
+            raise BackendError(
+                "backend mjx-warp needs warp-lang: pip install -e '.[warp]' (a 149 MB wheel)"
+            )
     return name  # type: ignore[return-value]
 
 
@@ -193,74 +201,117 @@ class CpuEngine:
         self._pool.close()
 
 
-# (ids of a group's scenes, n_sub) -> (scenes, jitted rollout): one compile per group and shape
+def _rollout_fn(model_of, dx0, n_sub: int):
+    """One scene's MJX rollout: (k [] its index in the group, qpos [nq], ctrl [T, 7]) ->
+    (sensordata [T, ns] at the control points, final qpos, final qvel); model_of(k) gives its
+    model."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    def one(k, qpos, ctrl):
+        mx = model_of(k)
+        steps = expand_ctrl(ctrl, n_sub, xp=jnp).reshape(ctrl.shape[0], n_sub, -1)
+
+        def substep(dx, u):
+            return mjx.step(mx, dx.replace(ctrl=u)), None
+
+        def point(dx, us):
+            dx, _ = jax.lax.scan(substep, dx, us)
+            # like mujoco.rollout: the sensordata computed inside the last step (its
+            # pre-integration state), which mjx.step leaves on the returned data
+            return dx, dx.sensordata
+
+        dx, sens = jax.lax.scan(point, dx0.replace(qpos=qpos), steps)
+        return sens, dx.qpos, dx.qvel
+
+    return one
+
+
+# (ids of a group's scenes, n_sub, impl) -> (scenes, rollout): one compile per group and shape
 _MJX_FNS: dict = {}
 
 
 class MjxEngine:
-    """MJX (impl jax): jit(vmap(scan over control points(scan over substeps(mjx.step)))).
+    """MJX: jit(vmap(scan over control points(scan over substeps(mjx.step)))).
 
-    Scenes whose MJX models differ only in arrays (symjax.sim.stack: the cube and the blocks)
-    share one compiled rollout, each row selecting its scene's arrays, so one call fills the GPU
-    with all of them. The model is closed over as a constant (MJX_NOTES: 16x faster than passing
-    it as an argument), and one compiled function serves every engine of the same scenes. With a
-    mesh of several devices the batch is split over its "data" axis (padded to a multiple of the
-    device count); the scenes are independent, so each device runs its shard alone (the only
-    collectives are one-boolean all-reduces of the solver's vmapped while-loop conditions).
+    impl "jax" (backend mjx): scenes whose MJX models differ only in arrays (symjax.sim.stack:
+    the cube and the blocks) share one compiled rollout, each row selecting its scene's arrays,
+    so one call fills the GPU with all of them. The model is closed over as a constant (MJX_NOTES:
+    16x faster than passing it as an argument), and one compiled function serves every engine of
+    the same scenes. With a mesh of several devices the batch is split over its "data" axis
+    (padded to a multiple of the device count); the scenes are independent, so each device runs
+    its shard alone (the only collectives are one-boolean all-reduces of the solver's vmapped
+    while-loop conditions).
+
+    impl "warp" (backend mjx-warp): the same rollout on MuJoCo Warp's kernels (batched worlds
+    under vmap), one scene per group and one device; needs warp-lang.
     """
 
-    def __init__(self, scenes: Scene | Sequence[Scene], n_sub: int, mesh=None):
+    def __init__(self, scenes: Scene | Sequence[Scene], n_sub: int, mesh=None, impl: str = "jax"):
         from symjax.sim import stack
 
-        self.scenes, self.n_sub, self.mesh = _as_scenes(scenes), n_sub, mesh
+        self.scenes, self.n_sub, self.mesh, self.impl = _as_scenes(scenes), n_sub, mesh, impl
         self.scene = self.scenes[0]
-        mxs = [self._put(s) for s in self.scenes]
-        self.groups = stack.groups(mxs)
+        if impl not in ("jax", "warp"):
+            raise BackendError(f"unknown MJX impl {impl!r}: choose jax or warp")
+        if impl == "warp" and mesh is not None and mesh.size > 1:
+            raise BackendError("backend mjx-warp runs on one device; pass --devices 1")
+        mxs = [self._put(s, "jax") for s in self.scenes]  # the MJX check; warp sizes follow it
+        self.groups = stack.groups(mxs) if impl == "jax" else [[i] for i in range(len(mxs))]
         self._fns = []
         for members in self.groups:
-            key = (tuple(id(self.scenes[i]) for i in members), n_sub)
+            key = (tuple(id(self.scenes[i]) for i in members), n_sub, impl)
             if key not in _MJX_FNS:  # the scenes are kept in the value so their ids stay unique
-                fn = self._build([mxs[i] for i in members], n_sub)
+                if impl == "jax":
+                    fn = self._build([mxs[i] for i in members], n_sub)
+                else:
+                    fn = self._build_warp(self.scenes[members[0]], mxs[members[0]], n_sub)
                 _MJX_FNS[key] = ([self.scenes[i] for i in members], fn)
             self._fns.append(_MJX_FNS[key][1])
 
     @staticmethod
-    def _put(scene: Scene):
+    def _put(scene: Scene, impl: str):
         from mujoco import mjx
 
         try:
-            return mjx.put_model(scene.m, impl="jax")
+            return mjx.put_model(scene.m, impl=impl)
         except NotImplementedError as exc:
             raise BackendError(f"MJX cannot simulate object {scene.name!r}: {exc}") from None
 
     @staticmethod
     def _build(mxs: list, n_sub: int):
         import jax
-        import jax.numpy as jnp
         from mujoco import mjx
 
         from symjax.sim import stack
 
         model, stacked = stack.stack(mxs)
         dx0 = mjx.make_data(mxs[0])
+        return jax.jit(jax.vmap(_rollout_fn(lambda k: stack.select(model, stacked, k), dx0, n_sub)))
 
-        def one(k, qpos, ctrl):  # single scene: k [] (within the group), qpos [nq], ctrl [T, 7]
-            mx = stack.select(model, stacked, k)
-            steps = expand_ctrl(ctrl, n_sub, xp=jnp).reshape(ctrl.shape[0], n_sub, -1)
+    @staticmethod
+    def _build_warp(scene: Scene, mx_jax, n_sub: int):
+        """A rollout on MuJoCo Warp. Its contact and constraint buffers are sized up front
+        (naconmax counts contacts over all worlds of a batch), so there is one jitted rollout per
+        (padded) batch size; each world gets room for as many contacts and constraint rows as
+        MJX-JAX allots this scene (its static slots: an upper bound), at least 64 and 256."""
+        import functools
 
-            def substep(dx, u):
-                return mjx.step(mx, dx.replace(ctrl=u)), None
+        import jax
+        from mujoco import mjx
 
-            def point(dx, us):
-                dx, _ = jax.lax.scan(substep, dx, us)
-                # like mujoco.rollout: the sensordata computed inside the last step (its
-                # pre-integration state), which mjx.step leaves on the returned data
-                return dx, dx.sensordata
+        mx = MjxEngine._put(scene, "warp")
+        probe = mjx.make_data(mx_jax)
+        per_world = max(64, int(probe._impl.contact.dist.shape[0]))
+        njmax = max(256, int(probe._impl.efc_J.shape[0]))
 
-            dx, sens = jax.lax.scan(point, dx0.replace(qpos=qpos), steps)
-            return sens, dx.qpos, dx.qvel
+        @functools.cache
+        def for_batch(batch: int):
+            dx0 = mjx.make_data(scene.m, impl="warp", naconmax=batch * per_world, njmax=njmax)
+            return jax.jit(jax.vmap(_rollout_fn(lambda k: mx, dx0, n_sub)))
 
-        return jax.jit(jax.vmap(one))
+        return lambda k, qpos, ctrl: for_batch(len(qpos))(k, qpos, ctrl)
 
     def run(self, qpos: np.ndarray, ctrl: np.ndarray, which=None) -> Rollout:
         """ctrl [B, T, 7] from qpos [B, nq]; row i on scene which[i] (default all scene 0)."""
@@ -296,7 +347,9 @@ def make_engine(scene: Scene | Sequence[Scene], n_sub: int, backend: str = "auto
     (symjax.sharding) spreads the mjx batch over JAX devices; the cpu engine ignores it
     (mujoco.rollout uses all threads)."""
     kind = resolve_backend(backend)
-    return CpuEngine(scene, n_sub) if kind == "cpu" else MjxEngine(scene, n_sub, mesh)
+    if kind == "cpu":
+        return CpuEngine(scene, n_sub)
+    return MjxEngine(scene, n_sub, mesh, impl="warp" if kind == "mjx-warp" else "jax")
 
 
 def simulate(scene: Scene, qpos, ctrl, n_sub: int, backend: str = "auto") -> Rollout:
