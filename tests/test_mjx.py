@@ -15,26 +15,29 @@ FORCE_TOL_N = 2.0  # mean |wrist force difference| over the run (impacts spike b
 CONTACT_AGREE = 0.9  # fraction of control points with the same pad contact reading
 
 
-def _compare(sim_cfg, n_points):
-    """A push and a grasp of the cube and of block_z, run by one MJX engine over both scenes
-    (one compiled rollout, the blocks' arrays stacked), against C MuJoCo on each scene."""
-    scenes = [build_scene("cube"), build_scene("block_z")]
+def _push_and_grasp(scenes, sim_cfg, n_points):
+    """A push and an X grasp of each scene (its first n_points control points), scene after scene
+    -> qpos [2S, nq], ctrl [2S, n_points, 7], which [2S]."""
     qpos, ctrl = [], []
     for j, scene in enumerate(scenes):
         plan = plan_interactions(scene, sim_cfg, row_seeds(0, j, 0, 8))
         idx = [pick(plan, PUSH), pick(plan, PICK_X)]
         qpos.append(plan["qpos0"][idx])
         ctrl.append(plan["ctrl"][idx][:, :n_points])
-    qpos, ctrl, which = np.concatenate(qpos), np.concatenate(ctrl), np.array([1, 1, 0, 0])
-    qpos, ctrl = qpos[[2, 3, 0, 1]], ctrl[[2, 3, 0, 1]]  # rows of the two scenes interleaved
+    return np.concatenate(qpos), np.concatenate(ctrl), np.repeat(np.arange(len(scenes)), 2)
+
+
+def _compare(sim_cfg, n_points):
+    """A push and a grasp of the cube and of block_z, run by one MJX engine over both scenes
+    (one compiled rollout, the blocks' arrays stacked), against C MuJoCo on each scene."""
+    scenes = [build_scene("cube"), build_scene("block_z")]
+    qpos, ctrl, which = _push_and_grasp(scenes, sim_cfg, n_points)
+    order = [2, 3, 0, 1]  # rows of the two scenes interleaved: block_z first
+    qpos, ctrl, which = qpos[order], ctrl[order], which[order]
     engine = MjxEngine(scenes, sim_cfg.n_sub)
     assert engine.groups == [[0, 1]]
     sens = engine.run(qpos, ctrl, which).sensordata
-    c = [
-        CpuEngine(s, sim_cfg.n_sub).run(qpos[which == j], ctrl[which == j])
-        for j, s in enumerate(scenes)
-    ]
-    c = np.concatenate([c[1].sensordata, c[0].sensordata])  # back in the row order
+    c = CpuEngine(scenes, sim_cfg.n_sub).run(qpos, ctrl, which).sensordata
     return readings(scenes[0], c, 0.5), readings(scenes[0], sens, 0.5)
 
 
@@ -69,24 +72,11 @@ def test_mjx_warp_and_c_agree_on_a_push_and_a_grasp(sim_cfg):
     from symjax.sim.backends import make_engine
 
     scenes = [build_scene("cube"), build_scene("ball")]
-    qpos, ctrl = [], []
-    for j, scene in enumerate(scenes):
-        plan = plan_interactions(scene, sim_cfg, row_seeds(0, j, 0, 8))
-        idx = [pick(plan, PUSH), pick(plan, PICK_X)]
-        qpos.append(plan["qpos0"][idx])
-        ctrl.append(plan["ctrl"][idx][:, :36])
-    qpos, ctrl, which = np.concatenate(qpos), np.concatenate(ctrl), np.array([0, 0, 1, 1])
+    qpos, ctrl, which = (x[:3] for x in _push_and_grasp(scenes, sim_cfg, 36))
     engine = make_engine(scenes, sim_cfg.n_sub, "mjx-warp")
     assert engine.groups == [[0], [1]]
-    sens = engine.run(qpos[:3], ctrl[:3], which[:3]).sensordata  # 3 rows: padded to 2 + 1
-    c = np.concatenate(
-        [
-            CpuEngine(s, sim_cfg.n_sub)
-            .run(qpos[:3][which[:3] == j], ctrl[:3][which[:3] == j])
-            .sensordata
-            for j, s in enumerate(scenes)
-        ]
-    )
+    sens = engine.run(qpos, ctrl, which).sensordata  # 3 rows: padded to 2 + 1
+    c = CpuEngine(scenes, sim_cfg.n_sub).run(qpos, ctrl, which).sensordata
     c, m = readings(scenes[0], c, 0.5), readings(scenes[0], sens, 0.5)
     _assert_agree(c, m)
     assert m["positions"][1, -1, 2] - m["positions"][1, 0, 2] > 0.04  # lifted the cube

@@ -34,9 +34,9 @@ def saved_tree(directory: str | Path, step: int):
     return ocp.StandardCheckpointer().metadata(path).item_metadata
 
 
-def restore(mgr: ocp.CheckpointManager, step: int, template, keys=None):
-    """Checkpoint `step` of `mgr` in the structure of `template` (a tree of arrays, shapes or
-    Python scalars; only its top-level `keys` when given).
+def restore(mgr: ocp.CheckpointManager, step: int, template: dict) -> dict:
+    """Checkpoint `step` of `mgr` in the structure of `template` (a dict of trees of arrays,
+    shapes or Python scalars; the checkpoint may hold more top-level keys).
 
     The checkpoint is read in the structure it was saved in, every array onto this process's
     first device (the writer may have been a GPU), and its leaves are then matched to the
@@ -46,8 +46,7 @@ def restore(mgr: ocp.CheckpointManager, step: int, template, keys=None):
     naming the first leaf that is missing or has another shape.
     """
     meta = saved_tree(mgr.directory, step)
-    keys = list(template) if keys is None else list(keys)
-    missing = [k for k in keys if k not in meta]
+    missing = [k for k in template if k not in meta]
     if missing:
         raise CheckpointError(f"{mgr.directory}/{step}: checkpoint lacks {missing}")
     here = jax.sharding.SingleDeviceSharding(jax.devices()[0])
@@ -56,10 +55,10 @@ def restore(mgr: ocp.CheckpointManager, step: int, template, keys=None):
         for k, v in meta.items()  # all of it: this orbax restores no subset
     }
     state = mgr.restore(step, args=ocp.args.StandardRestore(read))
-    return {k: _conform(state[k], template[k], f"{mgr.directory}/{step}: {k}") for k in keys}
+    return {k: _conform(v, state[k], f"{mgr.directory}/{step}: {k}") for k, v in template.items()}
 
 
-def _conform(saved, template, where: str):
+def _conform(template, saved, where: str):
     got = _by_path(saved)
     paths, treedef = jax.tree_util.tree_flatten_with_path(template)
     out = []
