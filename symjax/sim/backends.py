@@ -302,6 +302,9 @@ class MjxEngine:
         from mujoco import mjx
 
         mx = MjxEngine._put(scene, "warp")
+        # no printf from the kernels: the line search ends at ls_iterations as it does in C
+        # MuJoCo, and Warp's overflow warning would print once per world and step
+        mx = mx.replace(opt=mx.opt.replace(_impl=mx.opt._impl.replace(warn_overflow=0)))
         probe = mjx.make_data(mx_jax)
         per_world = max(64, int(probe._impl.contact.dist.shape[0]))
         njmax = max(256, int(probe._impl.efc_J.shape[0]))
