@@ -22,7 +22,7 @@ case "${STEP:?set STEP}" in
       --quiet 2>&1 | grep -v "^Module " | tee -a "$LOG" ;;
   dataset)
     rm -rf /tmp/ds_warp
-    /usr/bin/time -v python3 -m symjax.cli collect --preset paper --backend mjx-warp \
+    python3 -m symjax.cli collect --preset paper --backend mjx-warp \
       --out /tmp/ds_warp --quiet >"$OUT/dataset.txt" 2>&1
     grep -v "^Module " "$OUT/dataset.txt" | tail -30 >>"$LOG"
     cp /tmp/ds_warp/manifest.json "$OUT/paper_dataset_warp_manifest.json" 2>>"$LOG" ;;
