@@ -1,4 +1,5 @@
-"""`symjax bench` train / plan: schema and finite positive numbers; naive A* = library A*."""
+"""`symjax bench` collect / train / plan: schema and finite positive numbers; naive A* = library
+A*."""
 
 import json
 import math
@@ -145,3 +146,19 @@ def test_mjx_profile_variant_changes_only_its_copy():
     assert row["object_z_mean"] < 0.0  # fell through the table top (z ~ 0.025 when resting)
     assert build_scene("cube").m.opt.disableflags == flags
     assert not flags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+
+
+def test_collect_schema(debug_cfg):
+    """The cpu backend over a two-point sweep: one row per batch, the best row on top, and steps/s
+    that are the batch's physics steps over its measured seconds."""
+    from symjax.bench.collect import bench_collect
+
+    res = bench_collect(debug_cfg, [2, 4], ["cpu"])["cpu"]
+    assert [r["batch"] for r in res["sweep"]] == [2, 4]
+    steps = debug_cfg.sim.T * debug_cfg.sim.n_sub
+    for r in res["sweep"]:
+        positive_finite(r, ["seconds", "steps_per_s", "interactions_per_s"])
+        assert r["compile_s"] == 0.0
+        assert math.isclose(r["steps_per_s"], r["batch"] * steps / r["seconds"])
+    best = max(res["sweep"], key=lambda r: r["interactions_per_s"])
+    assert (res["batch"], res["steps_per_s"]) == (best["batch"], best["steps_per_s"])

@@ -39,8 +39,11 @@ def bench_collect(cfg: Config, batches: list[int], backends: list[str], obj: str
         for b in batches:
             plan = plan_interactions(scene, cfg.sim, row_seeds(cfg.collect.seed, 0, 0, b))
             engine = make_engine(scene, cfg.sim.n_sub, backend)
+            # compiles (mjx, the whole batch: the compile is per padded batch size) / warms the
+            # thread pool (cpu: a slice is enough)
+            warm = b if backend.startswith("mjx") else min(b, 64)
             t0 = time.perf_counter()
-            engine.run(plan["qpos0"], plan["ctrl"])  # compiles (mjx) / warms the pool (cpu)
+            engine.run(plan["qpos0"][:warm], plan["ctrl"][:warm])
             first = time.perf_counter() - t0
             reps = 1 if backend.startswith("mjx") or b >= 256 else 3
             t0 = time.perf_counter()
