@@ -10,8 +10,8 @@
 #                 --impl warp, are passed on: bash experiments/device_bench.sh --variants "CG solver")
 set -u
 OUT=${OUT:?set OUT}
-export PYTHONPATH=/tmp/site:/tmp/site_warp:$PWD XLA_PYTHON_CLIENT_PREALLOCATE=false \
-  PYTHONUNBUFFERED=1 SYMJAX_XLA_CACHE=${SYMJAX_XLA_CACHE:-/tmp/xla_cache}
+NO_WHEELS=1 source experiments/device_env.sh  # its environment; the wheels are already in /tmp/site
+export PYTHONPATH=/tmp/site:/tmp/site_warp:$PWD SYMJAX_XLA_CACHE=${SYMJAX_XLA_CACHE:-/tmp/xla_cache}
 LOG=$OUT/log.txt
 T0=$(date +%s)
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader >>"$LOG" 2>&1

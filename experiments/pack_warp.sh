@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Packs the warp-lang wheel for the GPU machine in two carried parts instead of three zip pieces:
-# its files without examples/ and tests/ as one xz tarball (149 MB zip -> ~102 MB), split so that
+# its files without examples/ and tests/ as one xz tarball (149 MB zip -> 98.5 MB for 1.19.0), split so that
 # call 1 carries the base wheels (.whl_train, .whl_mjx) plus .whl_warp1 and call 2 carries
 # .whl_warp2, each under the 64 MiB a call may carry with the working tree.
 # warp-clang.so stays: MJX builds Warp models and data on Warp's CPU device.

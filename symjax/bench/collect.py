@@ -33,19 +33,24 @@ def bench_collect(cfg: Config, batches: list[int], backends: list[str], obj: str
 
     scene = build_scene(obj)
     steps_per = cfg.sim.T * cfg.sim.n_sub
+    # the same interactions for every backend: each batch is sampled (IK included) once
+    plans = [
+        (b, plan_interactions(scene, cfg.sim, row_seeds(cfg.collect.seed, 0, 0, b)))
+        for b in batches
+    ]
     out: dict = {}
     for backend in backends:
+        is_mjx = backend.startswith("mjx")
         rows = []
-        for b in batches:
-            plan = plan_interactions(scene, cfg.sim, row_seeds(cfg.collect.seed, 0, 0, b))
+        for b, plan in plans:
             engine = make_engine(scene, cfg.sim.n_sub, backend)
             # compiles (mjx, the whole batch: the compile is per padded batch size) / warms the
             # thread pool (cpu: a slice is enough)
-            warm = b if backend.startswith("mjx") else min(b, 64)
+            warm = b if is_mjx else min(b, 64)
             t0 = time.perf_counter()
             engine.run(plan["qpos0"][:warm], plan["ctrl"][:warm])
             first = time.perf_counter() - t0
-            reps = 1 if backend.startswith("mjx") or b >= 256 else 3
+            reps = 1 if is_mjx or b >= 256 else 3
             t0 = time.perf_counter()
             for _ in range(reps):
                 engine.run(plan["qpos0"], plan["ctrl"])
@@ -57,7 +62,7 @@ def bench_collect(cfg: Config, batches: list[int], backends: list[str], obj: str
                     "seconds": dt,
                     "steps_per_s": b * steps_per / dt,
                     "interactions_per_s": b / dt,
-                    "compile_s": max(first - dt, 0.0) if backend.startswith("mjx") else 0.0,
+                    "compile_s": max(first - dt, 0.0) if is_mjx else 0.0,
                 }
             )
         best = max(rows, key=lambda r: r["interactions_per_s"])
