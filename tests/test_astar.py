@@ -1,4 +1,5 @@
-"""A* over the effect library: optimality against brute force, bounds, budget, depth, inputs."""
+"""A* over the effect library: optimality against brute force, bounds, budget, depth, inputs;
+every test runs on both engines (the numba kernel and the numpy search)."""
 
 import dataclasses
 import subprocess
@@ -14,6 +15,17 @@ START = np.array([0.7, 0.0, 0.02])
 # A cell this fine merges only the same point reached in different orders, so the grid cannot
 # cost A* optimality and its cost must equal brute force to round-off.
 EXACT = PlanParams(d_max=3, grid=1e-7)
+
+
+@pytest.fixture(autouse=True, params=["compiled", "numpy"])
+def engine(request, monkeypatch):
+    """The table search under test: `plan` runs the numba kernel unless COMPILED is off."""
+    from symjax.planning import astar
+
+    monkeypatch.setattr(astar, "COMPILED", request.param == "compiled")
+    if request.param == "compiled":
+        assert astar._kernel() is not None, "numba is a dependency: the kernel must load"
+    return request.param
 
 
 def random_library(rng: np.random.Generator, A: int, T: int, scale: float = 0.15) -> np.ndarray:
@@ -74,13 +86,16 @@ def test_default_grid_never_beats_brute_force():
         assert fast.cost >= ref.cost - 1e-9
 
 
-def test_grouped_expansion_keeps_the_cost(monkeypatch):
-    """Expanding 16 nodes per pass finds plans as cheap as one node at a time: on libraries of
+def test_grouped_expansion_keeps_the_cost(monkeypatch, engine):
+    """Expanding 16 nodes per pass (numpy) finds plans as cheap as one node at a time (numpy, and
+    the compiled kernel, which also drops dominated nodes as they are generated): on libraries of
     straight moves with many near-equal partial executions, and on random ones with 1-2 cm cells
     where a successor inside the goal ball shares its cell with a cheaper one outside it (which
     must not replace it)."""
     from symjax.planning import astar
 
+    if engine == "compiled":
+        pytest.skip("one run compares all three engines")
     rng = np.random.default_rng(11)
     cases = []
     for _ in range(12):
@@ -100,13 +115,17 @@ def test_grouped_expansion_keeps_the_cost(monkeypatch):
     def run():
         return [plan(lib, np.ones(len(lib), bool), START, g, p) for lib, g, p in cases]
 
+    monkeypatch.setattr(astar, "COMPILED", False)
     grouped = run()
     monkeypatch.setattr(astar, "_GROUP", 1)
     single = run()
-    for a, b in zip(grouped, single, strict=True):
-        assert a.reached == b.reached
+    monkeypatch.setattr(astar, "COMPILED", True)  # one node at a time, dropped when generated
+    compiled = run()
+    for a, b, c in zip(grouped, single, compiled, strict=True):
+        assert a.reached == b.reached == c.reached
         if a.reached:
             assert a.cost == pytest.approx(b.cost, abs=1e-9)
+            assert c.cost == pytest.approx(b.cost, abs=1e-9)
     assert sum(a.reached for a in grouped) >= 60
 
 

@@ -37,6 +37,8 @@ _BEAM = 32  # nodes per depth of the closest-end search run when the goal is not
 _SLACK = 1e-9  # round-off allowed when counting the steps still needed, never in the goal test
 _GROUP = 16  # nodes popped and expanded together in one numpy pass
 _TIE = 1e-12  # f = g + h + _TIE * h: among equal f the node nearer the goal first (one sort key)
+_CAPACITY = 1 << 14  # nodes the compiled search makes room for at first (x4 when it runs out)
+OVERFLOW = -2  # `symjax.planning.compiled.OVERFLOW`, named here so numba is imported only to plan
 
 
 Successors = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -140,6 +142,9 @@ def search(
     if d0 <= params.epsilon:
         msg = "start already within epsilon of the goal: empty plan"
         return PlanResult([], p0[None], True, d0, 0.0, 0, msg)
+    kernel = _kernel() if successors is None else None
+    if kernel is not None:
+        return _search_compiled(kernel, tr, p0, goal, params)
 
     eps, action_cost, d_max, max_step = (
         params.epsilon,
@@ -274,6 +279,26 @@ def search(
 
     dist, depth, parent, row = best
     rows = _rows(node_parent, node_m, parent, row)
+    return _closest(
+        tr, p0, goal, params, (dist, depth, rows), expansions, generated, budget_spent, successors
+    )
+
+
+def _closest(
+    tr: Transitions,
+    p0: np.ndarray,
+    goal: np.ndarray,
+    params: PlanParams,
+    best: tuple[float, int, list[int]],
+    expansions: int,
+    generated: int,
+    budget_spent: bool,
+    successors: Successors | None = None,
+) -> PlanResult:
+    """The result of a search that reached no goal: the closest end among A*'s best (distance,
+    depth, rows) and the beam's, and why none reached it."""
+    dist, depth, rows = best
+    grid = _Grid(params)
     width = min(_BEAM, (params.max_expansions - expansions) // max(1, params.d_max))
     if generated and width:
         beam_dist, beam_rows, beam_expansions = _closest_by_beam(
@@ -298,6 +323,80 @@ def search(
     steps = [(int(tr.action[r]), int(tr.t[r])) for r in rows]
     positions, cost = _chain(p0, tr.effects[rows]), float(sum(tr.cost[rows]))
     return PlanResult(steps, positions, False, dist, cost, expansions, not_reached(dist, reason))
+
+
+COMPILED = True
+"""Table searches run the numba kernel of `symjax.planning.compiled` (the same plans, about ten
+times faster; tests compare the two); False, or numba absent, runs the numpy search below."""
+
+
+def _kernel():
+    """The compiled table search, or None (COMPILED off, numba not installed)."""
+    if not COMPILED:
+        return None
+    try:
+        from symjax.planning.compiled import astar_table
+    except ImportError:  # e.g. a GPU machine carrying only the training wheels
+        return None
+    return astar_table
+
+
+def _search_compiled(
+    kernel, tr: Transitions, p0: np.ndarray, goal: np.ndarray, params: PlanParams
+) -> PlanResult:
+    """`search` over tr's own rows by the compiled kernel; the closest end as the numpy search
+    gives it when the goal is not reached."""
+    cap = min(1 + params.max_expansions * len(tr.cost), _CAPACITY)
+    while True:  # the same search again with room for more nodes, in the rare case it needs it
+        out = kernel(
+            np.ascontiguousarray(tr.effects, np.float64),
+            np.ascontiguousarray(tr.cost, np.float64),
+            p0,
+            goal,
+            params.low,
+            params.high,
+            float(params.epsilon),
+            float(params.action_cost),
+            int(params.d_max),
+            float(tr.max_step),
+            float(params.grid),
+            int(params.max_expansions),
+            _SLACK,
+            _TIE,
+            int(cap),
+        )
+        if out[0] != OVERFLOW:
+            break
+        cap *= 4
+    found, parent, row, g, dist, best, expansions, generated, budget_spent = out
+    if found >= 0:
+        rows = _chain_rows(parent, row, int(found))
+        steps = [(int(tr.action[r]), int(tr.t[r])) for r in rows]
+        msg = reached(len(steps), float(dist[found]), expansions)
+        return PlanResult(
+            steps,
+            _chain(p0, tr.effects[rows]),
+            True,
+            float(dist[found]),
+            float(g[found]),
+            expansions,
+            msg,
+        )
+    b_dist, b_depth, b_parent, b_row = best
+    rows = _chain_rows(parent, row, int(b_parent)) + ([int(b_row)] if b_row >= 0 else [])
+    return _closest(
+        tr, p0, goal, params, (float(b_dist), int(b_depth), rows), expansions, generated,
+        bool(budget_spent),
+    )  # fmt: skip
+
+
+def _chain_rows(parent: np.ndarray, row: np.ndarray, node: int) -> list[int]:
+    """Transitions rows from the root to stored node `node` (none for the root or -1)."""
+    rows = []
+    while node >= 0 and row[node] >= 0:
+        rows.append(int(row[node]))
+        node = int(parent[node])
+    return rows[::-1]
 
 
 def _closest_by_beam(
