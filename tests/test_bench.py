@@ -42,12 +42,14 @@ def test_train_schema(debug_cfg):
     assert r["effect_samples_per_s"] == pytest.approx(2 * r["effect_samples_per_s_per_model"])
 
 
-def test_naive_equals_library_planner(debug_cfg, decoder_and_library):
-    """Same search: with effects bit-identical to the library's (the library taken from the same
-    jitted call) every field of the result agrees; the decoder runs once per expanded node plus
-    once at the root. Against the library built by `decode_all`, the plans agree."""
-    from symjax.planning import PlanParams, plan
+def test_naive_equals_library_planner(debug_cfg, decoder_and_library, monkeypatch):
+    """Same (numpy) search: with effects bit-identical to the library's (the library taken from
+    the same jitted call) every field of the result agrees; the decoder runs once per expanded
+    node plus once at the root. Against the library built by `decode_all`, the plans agree."""
+    from symjax.planning import PlanParams, astar, plan
     from symjax.planning.naive import naive_plan
+
+    monkeypatch.setattr(astar, "COMPILED", False)
 
     decoder, library = decoder_and_library
     params = PlanParams(max_expansions=200)
@@ -89,6 +91,12 @@ def test_plan_schema(debug_cfg, decoder_and_library):
     assert r["p95_ms"] >= r["median_ms"] and r["plans"] == len(cases)
     assert r["naive_plans"] == 2 and r["naive_same_plans"] == 2
     assert set(r["per_task"]) == {"task1", "task2"}
+    assert r["engine"].startswith("compiled")
+    q = r["numpy_engine"]  # the two library engines on the same tests
+    assert q["plans"] == len(cases) and q["same_reached_pct"] == 100.0
+    assert 0 <= q["max_cost_diff_m"] < 0.01
+    positive_finite(r, ["library_numpy_median_ms_same_tests", "speedup_same_search"])
+    assert r["speedup"] == pytest.approx(r["naive_median_ms"] / r["library_median_ms_same_tests"])
 
 
 def test_markdown_and_timing(tmp_path):

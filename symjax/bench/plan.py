@@ -126,27 +126,43 @@ def plan_cases(cfg: Config, z_o_of: dict[str, list[int]]) -> list[tuple]:
 def time_planners(
     cfg: Config, library: EffectLibrary, cases: list[tuple], decoder=None, naive_tests: int = 10
 ) -> dict:
-    """Library A* (`execute.safe_plan`, as execution plans) on every case; the decoder-in-the-loop
-    A* (`planning.naive`, `decoder` a DecoderEffects) on `naive_tests` cases spread over them."""
+    """Library A* (`execute.safe_plan`, as execution plans: the compiled search) on every case,
+    and the numpy search on the same cases (the engines' agreement); the decoder-in-the-loop A*
+    (`planning.naive`, `decoder` a DecoderEffects, on the numpy search, the only one that can
+    call a model) on `naive_tests` cases spread over them, each beside both library engines."""
     from symjax.execute import safe_plan
+    from symjax.planning import astar
     from symjax.planning.astar import PlanParams
     from symjax.planning.naive import naive_plan
 
     params = PlanParams.from_config(cfg.plan)
+    compiled = astar._kernel() is not None
 
     def library_plan(z_o, start, goal):
         return safe_plan(library.for_object(z_o), library.allowed(z_o), start, goal, params)
 
-    library_plan(*cases[0][2:])  # warm-up
+    def numpy_plan(z_o, start, goal):
+        astar.COMPILED = False
+        try:
+            return library_plan(z_o, start, goal)
+        finally:
+            astar.COMPILED = True
+
+    library_plan(*cases[0][2:])  # warm-up (and the kernel's compile)
     runs = [_timed(library_plan, *c[2:]) for c in cases]
     results, wall, cpu = (list(x) for x in zip(*runs, strict=True))
     out = _stats(wall, cpu, results)
+    out["engine"] = "compiled (numba)" if compiled else "numpy (numba not installed)"
     out["per_task"] = {}
     for task in (1, 2):
         idx = [i for i, c in enumerate(cases) if c[0] == task]
         out["per_task"][f"task{task}"] = _stats(
             [wall[i] for i in idx], [cpu[i] for i in idx], [results[i] for i in idx]
         )
+    if compiled:
+        runs = [_timed(numpy_plan, *c[2:]) for c in cases]
+        ref, n_wall, n_cpu = (list(x) for x in zip(*runs, strict=True))
+        out["numpy_engine"] = _stats(n_wall, n_cpu, ref) | _agreement(results, ref)
     if decoder is None:
         return out
     pick = np.unique(
@@ -154,19 +170,22 @@ def time_planners(
     )
     z_o = cases[0][2]
     _, compile_ms, _ = _timed(decoder, z_o, np.flatnonzero(library.allowed(z_o)))
-    naive, lib, calls, same = [], [], [], 0
-    for i in pick:  # each naive plan beside a fresh library plan of the same test: same load
+    naive, lib, lib_np, calls, same = [], [], [], [], 0
+    for i in pick:  # each naive plan beside fresh library plans of the same test: same load
         _, _, z_o, start, goal = cases[i]
         before = decoder.calls
         res, *t = _timed(naive_plan, decoder, z_o, library.allowed(z_o), start, goal, params)
         calls.append(decoder.calls - before)
-        ref, *t_lib = _timed(library_plan, z_o, start, goal)
+        _, *t_lib = _timed(library_plan, z_o, start, goal)
+        ref, *t_np = _timed(numpy_plan, z_o, start, goal)
         naive.append(t)
         lib.append(t_lib)
-        # the same moves: steps add up in any order, and decoder round-off (~1e-9 m) may reorder
-        # steps of equal cost
+        lib_np.append(t_np)
+        # the same moves as the same (numpy) search over the library: steps add up in any
+        # order, and decoder round-off (~1e-9 m) may reorder steps of equal cost
         same += sorted(res.steps) == sorted(ref.steps) and res.reached == ref.reached
     (n_wall, n_cpu), (l_wall, l_cpu) = np.median(naive, axis=0), np.median(lib, axis=0)
+    np_wall, np_cpu = np.median(lib_np, axis=0)
     out |= {
         "naive_median_ms": float(n_wall),
         "naive_p95_ms": float(np.percentile(np.asarray(naive)[:, 0], 95)),
@@ -177,10 +196,29 @@ def time_planners(
         "naive_compile_s": compile_ms / 1000,
         "library_median_ms_same_tests": float(l_wall),
         "library_cpu_median_ms_same_tests": float(l_cpu),
+        "library_numpy_median_ms_same_tests": float(np_wall),
+        "library_numpy_cpu_median_ms_same_tests": float(np_cpu),
         "speedup": float(n_wall / l_wall),
         "speedup_cpu": float(n_cpu / l_cpu),
+        "speedup_same_search": float(n_wall / np_wall),
     }
     return out
+
+
+def _agreement(results: list, ref: list) -> dict:
+    """How the compiled search's plans compare with the numpy search's on the same tests."""
+    both = [(a, b) for a, b in zip(results, ref, strict=True) if a.reached and b.reached]
+    diff = np.array([abs(a.cost - b.cost) for a, b in both] or [0.0])
+    missed = [(a, b) for a, b in zip(results, ref, strict=True) if not a.reached and not b.reached]
+    return {
+        "same_reached_pct": 100.0
+        * float(np.mean([a.reached == b.reached for a, b in zip(results, ref, strict=True)])),
+        "same_cost_pct": 100.0 * float(np.mean(diff <= 1e-6)),
+        "max_cost_diff_m": float(diff.max()),
+        "unreached_distance_diff_mean_m": float(
+            np.mean([a.distance - b.distance for a, b in missed]) if missed else 0.0
+        ),
+    }
 
 
 def bench_plan(

@@ -81,6 +81,16 @@ def _plan_md(res: dict) -> list[str]:
         )
     if "reached_median_ms" in p:
         lines += ["", f"Plans that reach the goal: median {p['reached_median_ms']:.1f} ms."]
+    lines += ["", f"Search engine: {p.get('engine', 'numpy')}."]
+    if "numpy_engine" in p:
+        q = p["numpy_engine"]
+        lines[-1] += (
+            f" The numpy search on the same tests: median {q['median_ms']:.1f} ms, p95 "
+            f"{q['p95_ms']:.1f} ms; the same outcome (reached or not) on "
+            f"{q['same_reached_pct']:.0f} % of the tests, the same cost (to 1e-6 m) on "
+            f"{q['same_cost_pct']:.0f} % of those both reach (largest difference "
+            f"{1000 * q['max_cost_diff_m']:.2f} mm)."
+        )
     if "naive_median_ms" in p:
         lines += [
             "",
@@ -90,9 +100,16 @@ def _plan_md(res: dict) -> list[str]:
             f"{p['library_median_ms_same_tests']:.1f} ms (CPU "
             f"{p['library_cpu_median_ms_same_tests']:.1f} ms): the library is "
             f"**{p['speedup']:.1f}x** faster per plan ({p['speedup_cpu']:.1f}x in CPU time); "
-            f"{p['naive_same_plans']}/{p['naive_plans']} plans with the same steps; "
+            f"{p['naive_same_plans']}/{p['naive_plans']} plans with the same steps as the "
+            "library on the same (numpy) search; "
             f"{p['naive_decoder_calls_median']:.0f} decoder calls per plan (median).",
         ]
+        if "library_numpy_median_ms_same_tests" in p:
+            ms, x = p["library_numpy_median_ms_same_tests"], p["speedup_same_search"]
+            lines[-1] += (
+                f" The library on the numpy search took {ms:.1f} ms there: the table alone "
+                f"gives {x:.1f}x, the compiled search the rest."
+            )
     else:
         lines += ["", f"Decoder-in-the-loop A*: not measured ({p['naive']})."]
     return lines

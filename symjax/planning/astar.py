@@ -1,4 +1,4 @@
-"""A* over an effect library with partial action executions (numpy + heapq, no JAX)."""
+"""A* over an effect library with partial action executions (numpy + heapq, or a numba kernel)."""
 
 from __future__ import annotations
 

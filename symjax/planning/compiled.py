@@ -127,8 +127,8 @@ def astar_table(
         buckets *= 2
     keys = np.empty((buckets, 4), np.int64)
     vals = np.full(buckets, _EMPTY, np.int64)
-    seen = np.full((cap, d_max + 1), np.inf)
-    closed = np.full((cap, d_max + 1), np.inf)
+    seen = np.empty((cap, d_max + 1))  # rows set when their slot is made
+    closed = np.empty((cap, d_max + 1))
 
     d0 = np.sqrt(np.sum((p0 - goal) ** 2))
     c0, c1 = np.int64(np.rint(p0[0] / grid)), np.int64(np.rint(p0[1] / grid))
@@ -137,7 +137,7 @@ def astar_table(
     keys[b, 0], keys[b, 1], keys[b, 2], keys[b, 3], vals[b] = c0, c1, c2, 0, 0
     n_slots = 1
     for k in range(d_max + 1):
-        seen[0, k] = 0.0
+        seen[0, k], closed[0, k] = 0.0, np.inf
     for k in range(3):
         pos[0, k] = p0[k]
     g[0], dist[0], depth[0], parent[0], row[0], slot[0] = 0.0, d0, 0, -1, -1, 0
@@ -204,6 +204,8 @@ def astar_table(
                     found = OVERFLOW
                     break
                 keys[b, 0], keys[b, 1], keys[b, 2], keys[b, 3], vals[b] = k0, k1, k2, k3, n_slots
+                for k in range(d_max + 1):
+                    seen[n_slots, k], closed[n_slots, k] = np.inf, np.inf
                 n_slots += 1
             s = vals[b]
             if seen[s, d + 1] <= gm:
