@@ -290,3 +290,21 @@ def test_paper_sized_library_plans():
     assert res.reached and 1 <= len(res.steps) <= 2
     assert res.expansions < 2000
     check_consistent(res, lib, START, goal, PlanParams())
+
+
+def test_compiled_search_grows_its_capacity(monkeypatch, engine):
+    """A kernel that runs out of node room searches again with 4x the room: the same plan as
+    with room to spare."""
+    from symjax.planning import astar
+
+    if engine == "numpy":
+        pytest.skip("the kernel's capacity")
+    rng = np.random.default_rng(6)
+    lib = random_library(rng, 8, 10)
+    goal = START + lib[1, 4] + lib[5, 9] + lib[2, 7]
+    roomy = plan(lib, np.ones(8, bool), START, goal)
+    monkeypatch.setattr(astar, "_CAPACITY", 8)
+    tight = plan(lib, np.ones(8, bool), START, goal)
+    assert roomy.expansions > 3 and roomy.reached
+    assert tight.steps == roomy.steps and tight.cost == roomy.cost
+    assert tight.expansions == roomy.expansions

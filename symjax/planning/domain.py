@@ -152,8 +152,12 @@ def _cheapest_per_effect_cell(effects: np.ndarray, cost: np.ndarray, cell: float
     round(e / cell) (ties: the first row). With cell = grid / 2 two merged moves end within half a
     closed-set cell of each other per axis, so the search loses nothing it could tell apart:
     partial executions a few mm apart and actions with the same effect become one successor."""
-    cells = np.round(effects / cell).astype(np.int64).T
-    return np.sort(cheapest_per_cell(cells, cost))
+    cells = np.round(effects / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:  # one int64 key per row: a faster sort
+        return np.sort(cheapest_per_cell(cells @ np.array([span[1] * span[2], span[2], 1]), cost))
+    return np.sort(cheapest_per_cell(cells.T, cost))
 
 
 def cheapest_per_cell(cells: np.ndarray, g: np.ndarray) -> np.ndarray:
