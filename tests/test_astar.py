@@ -293,8 +293,8 @@ def test_paper_sized_library_plans():
 
 
 def test_compiled_search_grows_its_capacity(monkeypatch, engine):
-    """A kernel that runs out of node room searches again with 4x the room: the same plan as
-    with room to spare."""
+    """A kernel that starts with room for 8 nodes grows its arrays and hash table: the same
+    plan as with room to spare."""
     from symjax.planning import astar
 
     if engine == "numpy":
@@ -308,3 +308,22 @@ def test_compiled_search_grows_its_capacity(monkeypatch, engine):
     assert roomy.expansions > 3 and roomy.reached
     assert tight.steps == roomy.steps and tight.cost == roomy.cost
     assert tight.expansions == roomy.expansions
+
+
+def test_transitions_cache_follows_the_values():
+    """Transitions are cached per library memory, mask and parameters, but a library changed in
+    place gets new ones, and a different mask or grid its own."""
+    from symjax.planning.domain import transitions
+
+    lib = np.zeros((2, 3, 3))
+    lib[0, :, 0] = [0.05, 0.1, 0.15]
+    lib[1, :, 1] = [0.05, 0.1, 0.15]
+    both = np.ones(2, bool)
+    first = transitions(lib, both, PlanParams())
+    assert transitions(lib, both, PlanParams()) is first
+    assert len(transitions(lib, np.array([True, False]), PlanParams()).cost) == 3
+    lib[1, :, 1] = 0.0  # now a1 never moves: one row for its three points
+    changed = transitions(lib, both, PlanParams())
+    assert changed is not first and len(changed.cost) == 4 and len(first.cost) == 6
+    assert not changed.effects.flags.writeable
+    assert len(transitions(lib, both, PlanParams(grid=1.0)).cost) == 1

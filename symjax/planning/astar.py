@@ -37,8 +37,7 @@ _BEAM = 32  # nodes per depth of the closest-end search run when the goal is not
 _SLACK = 1e-9  # round-off allowed when counting the steps still needed, never in the goal test
 _GROUP = 16  # nodes popped and expanded together in one numpy pass
 _TIE = 1e-12  # f = g + h + _TIE * h: among equal f the node nearer the goal first (one sort key)
-_CAPACITY = 1 << 14  # nodes the compiled search makes room for at first (x4 when it runs out)
-OVERFLOW = -2  # `symjax.planning.compiled.OVERFLOW`, named here so numba is imported only to plan
+_CAPACITY = 1 << 12  # nodes the compiled search makes room for at first (it grows as needed)
 
 
 Successors = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -346,28 +345,23 @@ def _search_compiled(
 ) -> PlanResult:
     """`search` over tr's own rows by the compiled kernel; the closest end as the numpy search
     gives it when the goal is not reached."""
-    cap = min(1 + params.max_expansions * len(tr.cost), _CAPACITY)
-    while True:  # the same search again with room for more nodes, in the rare case it needs it
-        out = kernel(
-            np.ascontiguousarray(tr.effects, np.float64),
-            np.ascontiguousarray(tr.cost, np.float64),
-            p0,
-            goal,
-            params.low,
-            params.high,
-            float(params.epsilon),
-            float(params.action_cost),
-            int(params.d_max),
-            float(tr.max_step),
-            float(params.grid),
-            int(params.max_expansions),
-            _SLACK,
-            _TIE,
-            int(cap),
-        )
-        if out[0] != OVERFLOW:
-            break
-        cap *= 4
+    out = kernel(
+        np.ascontiguousarray(tr.effects, np.float64),
+        np.ascontiguousarray(tr.cost, np.float64),
+        p0,
+        goal,
+        params.low,
+        params.high,
+        float(params.epsilon),
+        float(params.action_cost),
+        int(params.d_max),
+        float(tr.max_step),
+        float(params.grid),
+        int(params.max_expansions),
+        _SLACK,
+        _TIE,
+        _CAPACITY,
+    )
     found, parent, row, g, dist, best, expansions, generated, budget_spent = out
     if found >= 0:
         rows = _chain_rows(parent, row, int(found))

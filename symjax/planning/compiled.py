@@ -6,11 +6,35 @@ import numba as nb
 import numpy as np
 
 _EMPTY = np.iinfo(np.int64).min  # an unused hash-table bucket
-OVERFLOW = -2  # the kernel's answer when its node capacity ran out: call again with more
 
 # Helpers are inlined: a call that passes arrays costs an atomic refcount pair, which in the
 # successor loop took most of the time.
 _inline = nb.njit(cache=True, inline="always")
+
+
+@nb.njit(cache=True)
+def _grown(a: np.ndarray, n: int) -> np.ndarray:
+    """A copy of a with n rows, its rows first."""
+    out = np.empty((n,) + a.shape[1:], a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@nb.njit(cache=True)
+def _rehashed(keys: np.ndarray, vals: np.ndarray, at_least: int):
+    """The table's entries in a table of at least `at_least` buckets (a power of two)."""
+    buckets = keys.shape[0]
+    while buckets < at_least:
+        buckets *= 2
+    new_keys = np.empty((buckets, 4), np.int64)
+    new_vals = np.full(buckets, _EMPTY, np.int64)
+    for b in range(keys.shape[0]):
+        if vals[b] != _EMPTY:
+            k0, k1, k2, k3 = keys[b, 0], keys[b, 1], keys[b, 2], keys[b, 3]
+            nb_ = _find(new_keys, new_vals, k0, k1, k2, k3)
+            new_keys[nb_, 0], new_keys[nb_, 1], new_keys[nb_, 2] = k0, k1, k2
+            new_keys[nb_, 3], new_vals[nb_] = k3, vals[b]
+    return new_keys, new_vals
 
 
 @_inline
@@ -106,11 +130,12 @@ def astar_table(
     One hash table maps (cell, in the goal ball) to a slot; per slot two prefix-min rows over
     depth hold the lowest g generated (`seen`) and expanded (`closed`) at depth <= d. Expanded
     nodes lie outside the goal ball, so a node's closed row is that of its own slot. A slot is
-    made only for a node that is then stored, so slots never outnumber the `cap` stored nodes.
+    made only for a node that is then stored, so slots never outnumber stored nodes. The arrays
+    start with room for `cap` nodes and double, between expansions, when an expansion might
+    not fit (reassigning them in the successor loop would cost refcounting there).
 
-    Returns (goal node, -1 if none, or OVERFLOW when more than `cap` nodes were needed; parent
-    [n], row [n], g [n], dist [n] of the stored nodes; (closest distance, its depth, parent
-    node, row); expansions; generated; budget spent)."""
+    Returns (goal node or -1; parent [n], row [n], g [n], dist [n] of the stored nodes;
+    (closest distance, its depth, parent node, row); expansions; generated; budget spent)."""
     M = eff.shape[0]
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
     r2 = np.empty(M)
@@ -165,6 +190,13 @@ def astar_table(
             break
         _lower(closed, slot[i], d, g[i])
         expansions += 1
+        if n + M > cap:  # room for every successor as a node (and a slot): grow, rarely
+            cap = 2 * (n + M)
+            pos, g, dist = _grown(pos, cap), _grown(g, cap), _grown(dist, cap)
+            depth, parent, row = _grown(depth, cap), _grown(parent, cap), _grown(row, cap)
+            slot, hf, hn = _grown(slot, cap), _grown(hf, cap), _grown(hn, cap)
+            seen, closed = _grown(seen, cap), _grown(closed, cap)
+            keys, vals = _rehashed(keys, vals, 2 * cap)
         left = d_max - d - 1
         px, py, pz, gi = pos[i, 0], pos[i, 1], pos[i, 2], g[i]
         # pass 1 (vectorised by LLVM): squared distance to the goal, inf out of the bounds
@@ -200,9 +232,6 @@ def astar_table(
             k2, k3 = np.int64(np.rint(z / grid)), np.int64(dm <= eps)
             b = _find(keys, vals, k0, k1, k2, k3)
             if vals[b] == _EMPTY:
-                if n == cap:
-                    found = OVERFLOW
-                    break
                 keys[b, 0], keys[b, 1], keys[b, 2], keys[b, 3], vals[b] = k0, k1, k2, k3, n_slots
                 for k in range(d_max + 1):
                     seen[n_slots, k], closed[n_slots, k] = np.inf, np.inf
@@ -210,9 +239,6 @@ def astar_table(
             s = vals[b]
             if seen[s, d + 1] <= gm:
                 continue
-            if n == cap:
-                found = OVERFLOW
-                break
             _lower(seen, s, d + 1, gm)
             need = 0.0 if gap <= 0 else max(1.0, np.ceil(gap / max_step - slack))
             h = gap + action_cost * need
@@ -221,8 +247,6 @@ def astar_table(
             _push(hf, hn, size, gm + h + tie * h, n)
             size += 1
             n += 1
-        if found == OVERFLOW:
-            break
     return (
         found, parent[:n], row[:n], g[:n], dist[:n],
         (best_dist, best_depth, best_parent, best_row),

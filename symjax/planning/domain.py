@@ -124,10 +124,20 @@ def in_bounds(points: np.ndarray, params: PlanParams) -> np.ndarray:
 
 def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
     """Flatten the allowed actions of library [A, T, 3] and their partial executions t >= min_t,
-    one row per half-grid cell of effect (the cheapest: `_cheapest_per_effect_cell`)."""
-    lib = check_library(library)
-    A, T, _ = lib.shape
+    one row per half-grid cell of effect (the cheapest: `_cheapest_per_effect_cell`). The result
+    is cached (a run plans many times with the same few (object symbol, support) pairs): keyed
+    by where the library's memory lies, its mask and the parameters, and used only when the
+    library still holds the values it was made from."""
+    arr = np.asarray(library)
+    where = arr.__array_interface__["data"][0] if arr.dtype.kind == "f" else None
     mask = np.asarray(allowed)
+    key = (where, arr.shape, arr.strides, arr.dtype.str, mask.tobytes(), mask.dtype.str)
+    key += (params.min_t, params.grid, params.action_cost)
+    hit = _TRANSITIONS.get(key) if where is not None else None
+    if hit is not None and np.array_equal(hit[0], arr):
+        return hit[1]
+    lib = check_library(arr)
+    A, T, _ = lib.shape
     if mask.shape != (A,):
         raise ValueError(f"allowed must be a [A] = [{A}] mask, got shape {mask.shape}")
     if mask.dtype != bool:
@@ -138,13 +148,31 @@ def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
         raise ValueError("no allowed action: the support mask excludes every action symbol")
     if params.min_t > T:
         raise ValueError(f"min_t = {params.min_t} exceeds the library's T = {T} control points")
+    tr = _transitions(lib, mask, params)
+    if where is not None:
+        if len(_TRANSITIONS) >= _CACHED:
+            del _TRANSITIONS[next(iter(_TRANSITIONS))]  # the oldest
+        _TRANSITIONS[key] = (arr.copy(), tr)
+    return tr
+
+
+_CACHED = 64  # transitions kept: every (object symbol, support mask) a run plans with
+_TRANSITIONS: dict = {}  # key -> (the library's values, its Transitions)
+
+
+def _transitions(lib: np.ndarray, mask: np.ndarray, params: PlanParams) -> Transitions:
+    """`transitions` of a checked library [A, T, 3] and mask [A], its arrays read-only (they are
+    cached and shared)."""
     actions = np.flatnonzero(mask)
-    ts = np.arange(params.min_t, T + 1)
+    ts = np.arange(params.min_t, lib.shape[1] + 1)
     effects = lib[actions][:, params.min_t - 1 :, :].reshape(-1, 3)
     cost = np.linalg.norm(effects, axis=1) + params.action_cost
     keep = _cheapest_per_effect_cell(effects, cost, params.grid / 2)
     a, t = np.repeat(actions, len(ts)), np.tile(ts, len(actions))
-    return Transitions(effects[keep], cost[keep], a[keep], t[keep])
+    arrays = [np.ascontiguousarray(x[keep]) for x in (effects, cost, a, t)]
+    for x in arrays:
+        x.flags.writeable = False
+    return Transitions(*arrays)
 
 
 def _cheapest_per_effect_cell(effects: np.ndarray, cost: np.ndarray, cell: float) -> np.ndarray:
