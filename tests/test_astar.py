@@ -292,24 +292,6 @@ def test_paper_sized_library_plans():
     check_consistent(res, lib, START, goal, PlanParams())
 
 
-def test_compiled_search_grows_its_capacity(monkeypatch, engine):
-    """A kernel that starts with room for 8 nodes grows its arrays and hash table: the same
-    plan as with room to spare."""
-    from symjax.planning import astar
-
-    if engine == "numpy":
-        pytest.skip("the kernel's capacity")
-    rng = np.random.default_rng(6)
-    lib = random_library(rng, 8, 10)
-    goal = START + lib[1, 4] + lib[5, 9] + lib[2, 7]
-    roomy = plan(lib, np.ones(8, bool), START, goal)
-    monkeypatch.setattr(astar, "_CAPACITY", 8)
-    tight = plan(lib, np.ones(8, bool), START, goal)
-    assert roomy.expansions > 3 and roomy.reached
-    assert tight.steps == roomy.steps and tight.cost == roomy.cost
-    assert tight.expansions == roomy.expansions
-
-
 def test_transitions_cache_follows_the_values():
     """Transitions are cached per library memory, mask and parameters, but a library changed in
     place gets new ones, and a different mask or grid its own."""

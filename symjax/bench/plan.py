@@ -129,7 +129,8 @@ def time_planners(
     """Library A* (`execute.safe_plan`, as execution plans: the compiled search) on every case,
     and the numpy search on the same cases (the engines' agreement); the decoder-in-the-loop A*
     (`planning.naive`, `decoder` a DecoderEffects, on the numpy search, the only one that can
-    call a model) on `naive_tests` cases spread over them, each beside both library engines."""
+    call a model) on `naive_tests` cases spread over them, against both library engines on the
+    same cases."""
     from symjax.execute import safe_plan
     from symjax.planning import astar
     from symjax.planning.astar import PlanParams
@@ -168,19 +169,25 @@ def time_planners(
     pick = np.unique(
         np.linspace(0, len(cases) - 1, min(naive_tests, len(cases))).round().astype(int)
     )
+    # the library plans of these tests first, three times each (their median), then the naive
+    # ones: a library plan timed right after a naive one pays for the decoder's threads, which
+    # XLA keeps spinning for a while after each call
+    lib, lib_np, refs = [], [], []
+    for i in pick:
+        _, _, z_o, start, goal = cases[i]
+        lib.append(np.median([_timed(library_plan, z_o, start, goal)[1:] for _ in range(3)], 0))
+        runs = [_timed(numpy_plan, z_o, start, goal) for _ in range(3)]
+        lib_np.append(np.median([r[1:] for r in runs], axis=0))
+        refs.append(runs[0][0])
     z_o = cases[0][2]
     _, compile_ms, _ = _timed(decoder, z_o, np.flatnonzero(library.allowed(z_o)))
-    naive, lib, lib_np, calls, same = [], [], [], [], 0
-    for i in pick:  # each naive plan beside fresh library plans of the same test: same load
+    naive, calls, same = [], [], 0
+    for i, ref in zip(pick, refs, strict=True):
         _, _, z_o, start, goal = cases[i]
         before = decoder.calls
         res, *t = _timed(naive_plan, decoder, z_o, library.allowed(z_o), start, goal, params)
         calls.append(decoder.calls - before)
-        _, *t_lib = _timed(library_plan, z_o, start, goal)
-        ref, *t_np = _timed(numpy_plan, z_o, start, goal)
         naive.append(t)
-        lib.append(t_lib)
-        lib_np.append(t_np)
         # the same moves as the same (numpy) search over the library: steps add up in any
         # order, and decoder round-off (~1e-9 m) may reorder steps of equal cost
         same += sorted(res.steps) == sorted(ref.steps) and res.reached == ref.reached

@@ -95,7 +95,8 @@ def _plan_md(res: dict) -> list[str]:
         lines += [
             "",
             f"Decoder-in-the-loop A* (one jitted decoder call per expanded node) on "
-            f"{p['naive_plans']} of these tests, each beside a library plan of the same test: "
+            f"{p['naive_plans']} of these tests, against the library on the same tests (median "
+            "of 3 plans each, timed just before): "
             f"median {p['naive_median_ms']:.1f} ms (CPU {p['naive_cpu_median_ms']:.1f} ms) against "
             f"{p['library_median_ms_same_tests']:.1f} ms (CPU "
             f"{p['library_cpu_median_ms_same_tests']:.1f} ms): the library is "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import threading
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -37,7 +38,6 @@ _BEAM = 32  # nodes per depth of the closest-end search run when the goal is not
 _SLACK = 1e-9  # round-off allowed when counting the steps still needed, never in the goal test
 _GROUP = 16  # nodes popped and expanded together in one numpy pass
 _TIE = 1e-12  # f = g + h + _TIE * h: among equal f the node nearer the goal first (one sort key)
-_CAPACITY = 1 << 12  # nodes the compiled search makes room for at first (it grows as needed)
 
 
 Successors = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -345,7 +345,7 @@ def _search_compiled(
 ) -> PlanResult:
     """`search` over tr's own rows by the compiled kernel; the closest end as the numpy search
     gives it when the goal is not reached."""
-    out = kernel(
+    found, parent, row, g, dist, best, expansions, generated, budget_spent = kernel(
         np.ascontiguousarray(tr.effects, np.float64),
         np.ascontiguousarray(tr.cost, np.float64),
         p0,
@@ -360,22 +360,14 @@ def _search_compiled(
         int(params.max_expansions),
         _SLACK,
         _TIE,
-        _CAPACITY,
+        *_pool((params.max_expansions + 1) * len(tr.cost)),
     )
-    found, parent, row, g, dist, best, expansions, generated, budget_spent = out
-    if found >= 0:
-        rows = _chain_rows(parent, row, int(found))
+    if found[0] >= 0:
+        rows = _chain_rows(parent, row, int(found[0])) + [int(found[1])]
         steps = [(int(tr.action[r]), int(tr.t[r])) for r in rows]
-        msg = reached(len(steps), float(dist[found]), expansions)
-        return PlanResult(
-            steps,
-            _chain(p0, tr.effects[rows]),
-            True,
-            float(dist[found]),
-            float(g[found]),
-            expansions,
-            msg,
-        )
+        positions = _chain(p0, tr.effects[rows])
+        msg = reached(len(steps), float(dist), expansions)
+        return PlanResult(steps, positions, True, float(dist), float(g), expansions, msg)
     b_dist, b_depth, b_parent, b_row = best
     rows = _chain_rows(parent, row, int(b_parent)) + ([int(b_row)] if b_row >= 0 else [])
     return _closest(
@@ -384,8 +376,20 @@ def _search_compiled(
     )  # fmt: skip
 
 
+def _pool(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """This thread's scratch for the compiled search's successor pool (f, row), >= n long."""
+    pool = getattr(_SCRATCH, "pool", None)
+    if pool is None or len(pool[0]) < n:
+        pool = (np.empty(n), np.empty(n, np.int64))
+        _SCRATCH.pool = pool
+    return pool
+
+
+_SCRATCH = threading.local()
+
+
 def _chain_rows(parent: np.ndarray, row: np.ndarray, node: int) -> list[int]:
-    """Transitions rows from the root to stored node `node` (none for the root or -1)."""
+    """Transitions rows from the root to expanded node `node` (none for the root or -1)."""
     rows = []
     while node >= 0 and row[node] >= 0:
         rows.append(int(row[node]))

@@ -6,102 +6,92 @@ import numba as nb
 import numpy as np
 
 _EMPTY = np.iinfo(np.int64).min  # an unused hash-table bucket
+_HEAD = 16  # successors of an expansion kept sorted for the open list; the rest wait unsorted
 
 # Helpers are inlined: a call that passes arrays costs an atomic refcount pair, which in the
 # successor loop took most of the time.
 _inline = nb.njit(cache=True, inline="always")
 
 
-@nb.njit(cache=True)
-def _grown(a: np.ndarray, n: int) -> np.ndarray:
-    """A copy of a with n rows, its rows first."""
-    out = np.empty((n,) + a.shape[1:], a.dtype)
-    out[: a.shape[0]] = a
-    return out
-
-
-@nb.njit(cache=True)
-def _rehashed(keys: np.ndarray, vals: np.ndarray, at_least: int):
-    """The table's entries in a table of at least `at_least` buckets (a power of two)."""
-    buckets = keys.shape[0]
-    while buckets < at_least:
-        buckets *= 2
-    new_keys = np.empty((buckets, 4), np.int64)
-    new_vals = np.full(buckets, _EMPTY, np.int64)
-    for b in range(keys.shape[0]):
-        if vals[b] != _EMPTY:
-            k0, k1, k2, k3 = keys[b, 0], keys[b, 1], keys[b, 2], keys[b, 3]
-            nb_ = _find(new_keys, new_vals, k0, k1, k2, k3)
-            new_keys[nb_, 0], new_keys[nb_, 1], new_keys[nb_, 2] = k0, k1, k2
-            new_keys[nb_, 3], new_vals[nb_] = k3, vals[b]
-    return new_keys, new_vals
-
-
 @_inline
-def _lower(pm: np.ndarray, slot: int, depth: int, g: float) -> None:
-    """Record g at `depth` in a prefix-min row: pm[slot, d] = min g of any entry at depth <= d."""
-    for d in range(depth, pm.shape[1]):
-        if g < pm[slot, d]:
-            pm[slot, d] = g
-
-
-@_inline
-def _find(keys: np.ndarray, vals: np.ndarray, k0: int, k1: int, k2: int, k3: int) -> int:
-    """Bucket holding key (k0, k1, k2, k3) (grid cell, flag) in the open-addressing table
-    (keys [B, 4], vals [B], B a power of two), or the empty bucket where it would go."""
+def _find(keys: np.ndarray, vals: np.ndarray, k0: int, k1: int, k2: int) -> int:
+    """Bucket holding grid cell (k0, k1, k2) in the open-addressing table (keys [B, 3], vals [B],
+    B a power of two), or the empty bucket where it would go."""
     mask = keys.shape[0] - 1
     h = np.uint64(0x9E3779B97F4A7C15)
-    for k in (k0, k1, k2, k3):  # splitmix64 over the four words
+    for k in (k0, k1, k2):  # splitmix64 over the three words
         h = (h ^ np.uint64(k)) * np.uint64(0xBF58476D1CE4E5B9)
         h ^= h >> np.uint64(31)
     b = np.int64(h & np.uint64(mask))
     while vals[b] != _EMPTY:
-        if keys[b, 0] == k0 and keys[b, 1] == k1 and keys[b, 2] == k2 and keys[b, 3] == k3:
+        if keys[b, 0] == k0 and keys[b, 1] == k1 and keys[b, 2] == k2:
             return b
         b = (b + 1) & mask
     return b
 
 
 @_inline
-def _before(hf: np.ndarray, hn: np.ndarray, a: int, b: int) -> bool:
-    """Heap order: lower f first, then the older node (lower id)."""
-    return hf[a] < hf[b] or (hf[a] == hf[b] and hn[a] < hn[b])
+def _before(hf: np.ndarray, hb: np.ndarray, a: int, b: int) -> bool:
+    """Heap order: lower f first, then the older batch."""
+    return hf[a] < hf[b] or (hf[a] == hf[b] and hb[a] < hb[b])
 
 
 @_inline
-def _push(hf: np.ndarray, hn: np.ndarray, size: int, f: float, node: int) -> None:
-    """Binary min-heap of (f [n], node [n]) arrays holding `size` entries (room for one more):
-    add (f, node)."""
-    hf[size], hn[size] = f, node
+def _push(hf: np.ndarray, hb: np.ndarray, size: int, f: float, batch: int) -> None:
+    """Binary min-heap of (f [n], batch [n]) arrays holding `size` entries (room for one more):
+    add (f, batch)."""
+    hf[size], hb[size] = f, batch
     i = size
     while i > 0:
         up = (i - 1) >> 1
-        if not _before(hf, hn, i, up):
+        if not _before(hf, hb, i, up):
             break
         hf[i], hf[up] = hf[up], hf[i]
-        hn[i], hn[up] = hn[up], hn[i]
+        hb[i], hb[up] = hb[up], hb[i]
         i = up
 
 
 @_inline
-def _pop(hf: np.ndarray, hn: np.ndarray, size: int) -> int:
-    """The node of the first of `size` entries; the last entry refills the top (size - 1 left)."""
-    node = hn[0]
+def _pop(hf: np.ndarray, hb: np.ndarray, size: int) -> int:
+    """The batch of the first of `size` entries; the last entry refills the top (size - 1 left)."""
+    batch = hb[0]
     size -= 1
-    hf[0], hn[0] = hf[size], hn[size]
+    hf[0], hb[0] = hf[size], hb[size]
     i = 0
     while True:
         c = 2 * i + 1
         if c >= size:
             break
-        if c + 1 < size and _before(hf, hn, c + 1, c):
+        if c + 1 < size and _before(hf, hb, c + 1, c):
             c += 1
-        if not _before(hf, hn, c, i):
+        if not _before(hf, hb, c, i):
             break
         hf[i], hf[c] = hf[c], hf[i]
-        hn[i], hn[c] = hn[c], hn[i]
+        hb[i], hb[c] = hb[c], hb[i]
         i = c
-    return node
+    return batch
+
+
+@_inline
+def _select(pf: np.ndarray, lo: int, hi: int, K: int, hf_: np.ndarray, hi_: np.ndarray) -> int:
+    """The up to K smallest finite entries of pf[lo:hi] into hf_[:k] (ascending f; ties: the
+    lower index first) and their indices into hi_[:k]; they become inf in pf. Returns k."""
+    k = 0
+    for j in range(lo, hi):
+        v = pf[j]
+        if v == np.inf or (k == K and v >= hf_[K - 1]):
+            continue
+        p = k if k < K else K - 1  # insertion point, from the end
+        while p > 0 and hf_[p - 1] > v:
+            if p < K:
+                hf_[p], hi_[p] = hf_[p - 1], hi_[p - 1]
+            p -= 1
+        hf_[p], hi_[p] = v, j
+        if k < K:
+            k += 1
+    for t in range(k):
+        pf[hi_[t]] = np.inf
+    return k
 
 
 @nb.njit(cache=True)
@@ -120,95 +110,103 @@ def astar_table(
     max_expansions: int,
     slack: float,
     tie: float,
-    cap: int,
+    pf: np.ndarray,
+    pm: np.ndarray,
 ):
     """A* from p0 [3] to goal [3] over successors p + eff[m] (cost[m]), as `astar.search`
-    documents it (heuristic, pruning to the steps left, closed set of (cell, depth, g)), except
-    that nodes are expanded one at a time and a generated node is dropped at once when a node of
-    its cell (and side of the goal ball) was generated at no larger depth with no larger g.
+    documents it: heuristic, pruning to the steps left, goal test when popped, closed set of
+    (cell, depth, g) checked when popped; expanded one node at a time.
 
-    One hash table maps (cell, in the goal ball) to a slot; per slot two prefix-min rows over
-    depth hold the lowest g generated (`seen`) and expanded (`closed`) at depth <= d. Expanded
-    nodes lie outside the goal ball, so a node's closed row is that of its own slot. A slot is
-    made only for a node that is then stored, so slots never outnumber stored nodes. The arrays
-    start with room for `cap` nodes and double, between expansions, when an expansion might
-    not fit (reassigning them in the successor loop would cost refcounting there).
+    Successors are not made into nodes when generated: an expansion writes only the f and row
+    of each kept successor into a pool, the open list holds one entry per expansion (its open
+    successor of lowest f), and a successor's position, g and distance are recomputed, with the
+    same arithmetic, when it is popped. Most successors are never popped, so they cost a few
+    vectorised flops each, and the closed set holds only expanded nodes (<= max_expansions).
 
-    Returns (goal node or -1; parent [n], row [n], g [n], dist [n] of the stored nodes;
-    (closest distance, its depth, parent node, row); expansions; generated; budget spent)."""
+    pf, pm: scratch for the pool, at least (max_expansions + 1) * M long (float64, int64): the
+    caller keeps them between searches, so their pages are not faulted in again each time.
+
+    Returns (goal successor as (expanded parent, row), or (-1, -1); the expanded nodes' parent
+    [n] and row [n]; the goal's g and distance; (closest distance, its depth, parent, row);
+    expansions; generated; budget spent). Node 0 is the start."""
     M = eff.shape[0]
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
-    r2 = np.empty(M)
-    pos = np.empty((cap, 3))
-    g = np.empty(cap)
-    dist = np.empty(cap)
-    depth = np.empty(cap, np.int64)
-    parent = np.empty(cap, np.int64)
-    row = np.empty(cap, np.int64)
-    slot = np.empty(cap, np.int64)
-    hf, hn = np.empty(cap), np.empty(cap, np.int64)  # open list: f and node (node id = age)
-    buckets = 1
-    while buckets < 2 * cap:  # load factor <= 1/2
+    r2, fa = np.empty(M), np.empty(M)
+    n_max = max_expansions + 1
+    pos = np.empty((n_max, 3))  # expanded nodes
+    g = np.empty(n_max)
+    depth = np.empty(n_max, np.int64)
+    parent = np.empty(n_max, np.int64)
+    row = np.empty(n_max, np.int64)
+    # the open successors of expanded node e: f (pf) and transitions row (pm) in
+    # pool[start[e] : start[e] + count[e]]; the _HEAD of lowest f, ascending, in head_f[e] and
+    # head_j[e] (their pool indices; inf in pf once taken), head_n[e] of them, the next at
+    # head_at[e]; rest[e] still in the pool
+    start, count = np.empty(n_max, np.int64), np.empty(n_max, np.int64)
+    head_f, head_j = np.empty((n_max, _HEAD)), np.empty((n_max, _HEAD), np.int64)
+    head_n, head_at = np.empty(n_max, np.int64), np.empty(n_max, np.int64)
+    rest = np.empty(n_max, np.int64)
+    used = 0
+    hf, hb = np.empty(n_max), np.empty(n_max, np.int64)  # open list: one entry per row of F
+    buckets = 16
+    while buckets < 2 * n_max:  # load factor <= 1/2
         buckets *= 2
-    keys = np.empty((buckets, 4), np.int64)
-    vals = np.full(buckets, _EMPTY, np.int64)
-    seen = np.empty((cap, d_max + 1))  # rows set when their slot is made
-    closed = np.empty((cap, d_max + 1))
+    keys = np.empty((buckets, 3), np.int64)
+    vals = np.full(buckets, _EMPTY, np.int64)  # bucket -> row of closed
+    closed = np.empty((n_max, d_max + 1))  # prefix-min over depth of expanded g, per cell
+    n_cells = 0
 
     d0 = np.sqrt(np.sum((p0 - goal) ** 2))
-    c0, c1 = np.int64(np.rint(p0[0] / grid)), np.int64(np.rint(p0[1] / grid))
-    c2 = np.int64(np.rint(p0[2] / grid))
-    b = _find(keys, vals, c0, c1, c2, np.int64(0))
-    keys[b, 0], keys[b, 1], keys[b, 2], keys[b, 3], vals[b] = c0, c1, c2, 0, 0
-    n_slots = 1
-    for k in range(d_max + 1):
-        seen[0, k], closed[0, k] = 0.0, np.inf
-    for k in range(3):
-        pos[0, k] = p0[k]
-    g[0], dist[0], depth[0], parent[0], row[0], slot[0] = 0.0, d0, 0, -1, -1, 0
-    n = 1
-    gap0 = max(0.0, d0 - eps)
-    need0 = 0.0 if gap0 <= 0 else max(1.0, np.ceil(gap0 / max_step - slack))
-    h0 = gap0 + action_cost * need0
-    _push(hf, hn, 0, h0 + tie * h0, 0)
-    size = 1
     best_dist, best_depth, best_parent, best_row = d0, 0, -1, -1
     best_r2 = d0 * d0 * (1 + 1e-9)  # squared distances above it cannot be closer
-    expansions, generated, budget_spent, found = 0, 0, False, -1
+    expansions, generated = 0, 0
+    found_parent, found_row, found_g, found_dist = -1, -1, 0.0, 0.0
+    size = 0
+    # A* pops the start first: expanded unless d_max = 0 or the budget is nil
+    i, px, py, pz, gi, d, m_in = -1, p0[0], p0[1], p0[2], 0.0, 0, -1
+    expand = d_max > 0 and max_expansions > 0
+    budget_spent = d_max > 0 and max_expansions <= 0
 
-    while size > 0:
-        i = _pop(hf, hn, size)
-        size -= 1
-        if dist[i] <= eps:
-            found = i
-            break
-        d = depth[i]
-        if d >= d_max or closed[slot[i], d] <= g[i]:
-            continue
-        if expansions >= max_expansions:
-            budget_spent = True
-            break
-        _lower(closed, slot[i], d, g[i])
+    while expand:
+        # expand (px, py, pz) at depth d, cost gi, reached from expanded node i by row m_in
+        k0, k1 = np.int64(np.rint(px / grid)), np.int64(np.rint(py / grid))
+        k2 = np.int64(np.rint(pz / grid))
+        b = _find(keys, vals, k0, k1, k2)
+        if vals[b] == _EMPTY:
+            keys[b, 0], keys[b, 1], keys[b, 2], vals[b] = k0, k1, k2, n_cells
+            for k in range(d_max + 1):
+                closed[n_cells, k] = np.inf
+            n_cells += 1
+        c = vals[b]
+        for k in range(d, d_max + 1):
+            if gi < closed[c, k]:
+                closed[c, k] = gi
+        e = expansions
+        pos[e, 0], pos[e, 1], pos[e, 2] = px, py, pz
+        g[e], depth[e], parent[e], row[e] = gi, d, i, m_in
         expansions += 1
-        if n + M > cap:  # room for every successor as a node (and a slot): grow, rarely
-            cap = 2 * (n + M)
-            pos, g, dist = _grown(pos, cap), _grown(g, cap), _grown(dist, cap)
-            depth, parent, row = _grown(depth, cap), _grown(parent, cap), _grown(row, cap)
-            slot, hf, hn = _grown(slot, cap), _grown(hf, cap), _grown(hn, cap)
-            seen, closed = _grown(seen, cap), _grown(closed, cap)
-            keys, vals = _rehashed(keys, vals, 2 * cap)
         left = d_max - d - 1
-        px, py, pz, gi = pos[i, 0], pos[i, 1], pos[i, 2], g[i]
-        # pass 1 (vectorised by LLVM): squared distance to the goal, inf out of the bounds
+        # pass 1 (vectorised by LLVM): each successor's squared distance to the goal r2 (inf out
+        # of the bounds) and f (inf too where n(p) exceeds the steps left)
+        can = left > 0 and max_step > 0
+        step = max_step if max_step > 0 else 1.0
         for m in range(M):
             x, y, z = px + ex[m], py + ey[m], pz + ez[m]
             inside = (x >= low[0]) & (x <= high[0]) & (y >= low[1]) & (y <= high[1])
             inside &= (z >= low[2]) & (z <= high[2])
             dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
-            r2[m] = dx * dx + dy * dy + dz * dz if inside else np.inf
-        # a superset of the kept successors (n(p) <= steps left), each tested exactly below
-        reach = eps if left <= 0 or max_step <= 0 else eps + max_step * (left + 2 * slack)
-        reach2 = reach * reach * (1 + 1e-9)
+            q = dx * dx + dy * dy + dz * dz
+            gap = max(0.0, np.sqrt(q) - eps)
+            ratio = gap / step - slack
+            keep = inside & ((gap <= 0) | (can & (ratio <= left)))
+            need = max(1.0, np.ceil(ratio)) if gap > 0 else 0.0
+            h = gap + action_cost * need
+            r2[m] = q if inside else np.inf
+            fa[m] = (gi + cost[m]) + h + tie * h if keep else np.inf
+        # pass 2: the closest end, and the kept successors into the pool, the _HEAD of lowest f
+        # sorted into the expansion's head (ties: the lower row first)
+        kept, k = 0, 0
+        hfe, hje = head_f[e], head_j[e]
         for m in range(M):
             q = r2[m]
             if q == np.inf:
@@ -217,38 +215,67 @@ def astar_table(
             if q <= best_r2:
                 dm = np.sqrt(q)
                 if dm < best_dist or (dm == best_dist and d + 1 < best_depth):
-                    best_dist, best_depth, best_parent, best_row = dm, d + 1, i, m
+                    best_dist, best_depth, best_parent, best_row = dm, d + 1, e, m
                     best_r2 = q
-            if q > reach2:
+            v = fa[m]
+            if v == np.inf:
                 continue
-            dm = np.sqrt(q)
-            gap = max(0.0, dm - eps)
-            if gap > 0:  # keep n(p) <= steps left
-                if max_step <= 0 or left <= 0 or gap / max_step - slack > left:
-                    continue
-            x, y, z = px + ex[m], py + ey[m], pz + ez[m]
-            gm = gi + cost[m]
-            k0, k1 = np.int64(np.rint(x / grid)), np.int64(np.rint(y / grid))
-            k2, k3 = np.int64(np.rint(z / grid)), np.int64(dm <= eps)
-            b = _find(keys, vals, k0, k1, k2, k3)
-            if vals[b] == _EMPTY:
-                keys[b, 0], keys[b, 1], keys[b, 2], keys[b, 3], vals[b] = k0, k1, k2, k3, n_slots
-                for k in range(d_max + 1):
-                    seen[n_slots, k], closed[n_slots, k] = np.inf, np.inf
-                n_slots += 1
-            s = vals[b]
-            if seen[s, d + 1] <= gm:
+            j = used + kept
+            pf[j], pm[j] = v, m
+            kept += 1
+            if k == _HEAD and v >= hfe[_HEAD - 1]:
                 continue
-            _lower(seen, s, d + 1, gm)
-            need = 0.0 if gap <= 0 else max(1.0, np.ceil(gap / max_step - slack))
-            h = gap + action_cost * need
-            pos[n, 0], pos[n, 1], pos[n, 2] = x, y, z
-            g[n], dist[n], depth[n], parent[n], row[n], slot[n] = gm, dm, d + 1, i, m, s
-            _push(hf, hn, size, gm + h + tie * h, n)
+            t = k if k < _HEAD else _HEAD - 1  # insertion point, from the end
+            while t > 0 and hfe[t - 1] > v:
+                if t < _HEAD:
+                    hfe[t], hje[t] = hfe[t - 1], hje[t - 1]
+                t -= 1
+            hfe[t], hje[t] = v, j
+            if k < _HEAD:
+                k += 1
+        if kept > 0:
+            for t in range(k):
+                pf[hje[t]] = np.inf  # taken into the head
+            start[e], count[e] = used, kept
+            head_n[e], head_at[e], rest[e] = k, 0, kept - k
+            used += kept
+            _push(hf, hb, size, hfe[0], e)
             size += 1
-            n += 1
+        # pop the open successor of lowest f: the first minimum of the first row on the heap
+        expand = False
+        while size > 0:
+            e = _pop(hf, hb, size)
+            size -= 1
+            t = head_at[e]
+            m = pm[head_j[e, t]]
+            head_at[e] = t + 1
+            if t + 1 == head_n[e] and rest[e] > 0:  # the head is used up: the next _HEAD
+                k = _select(pf, start[e], start[e] + count[e], _HEAD, head_f[e], head_j[e])
+                head_n[e], head_at[e], rest[e] = k, 0, rest[e] - k
+            if head_at[e] < head_n[e]:  # the expansion's next successor takes its place
+                _push(hf, hb, size, head_f[e, head_at[e]], e)
+                size += 1
+            x, y, z = pos[e, 0] + ex[m], pos[e, 1] + ey[m], pos[e, 2] + ez[m]
+            dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
+            dm = np.sqrt(dx * dx + dy * dy + dz * dz)
+            gm, dd = g[e] + cost[m], depth[e] + 1
+            if dm <= eps:
+                found_parent, found_row, found_g, found_dist = e, m, gm, dm
+                break
+            if dd >= d_max:
+                continue
+            k0, k1 = np.int64(np.rint(x / grid)), np.int64(np.rint(y / grid))
+            b = _find(keys, vals, k0, k1, np.int64(np.rint(z / grid)))
+            if vals[b] != _EMPTY and closed[vals[b], dd] <= gm:
+                continue
+            if expansions >= max_expansions:
+                budget_spent = True
+                break
+            i, px, py, pz, gi, d, m_in = e, x, y, z, gm, dd, m
+            expand = True
+            break
     return (
-        found, parent[:n], row[:n], g[:n], dist[:n],
+        (found_parent, found_row), parent[:expansions], row[:expansions], found_g, found_dist,
         (best_dist, best_depth, best_parent, best_row),
         expansions, generated, budget_spent,
     )  # fmt: skip
