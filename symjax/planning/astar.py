@@ -345,7 +345,7 @@ def _search_compiled(
 ) -> PlanResult:
     """`search` over tr's own rows by the compiled kernel; the closest end as the numpy search
     gives it when the goal is not reached."""
-    found, parent, row, g, dist, best, expansions, generated, budget_spent = kernel(
+    found, parent, row, g, dist, best, expansions, generated, budget_spent, pool = kernel(
         np.ascontiguousarray(tr.effects, np.float64),
         np.ascontiguousarray(tr.cost, np.float64),
         p0,
@@ -360,8 +360,9 @@ def _search_compiled(
         int(params.max_expansions),
         _SLACK,
         _TIE,
-        *_pool((params.max_expansions + 1) * len(tr.cost)),
+        *_pool(),
     )
+    _SCRATCH.pool = pool  # grown or not, it serves the next search
     if found[0] >= 0:
         rows = _chain_rows(parent, row, int(found[0])) + [int(found[1])]
         steps = [(int(tr.action[r]), int(tr.t[r])) for r in rows]
@@ -376,12 +377,11 @@ def _search_compiled(
     )  # fmt: skip
 
 
-def _pool(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """This thread's scratch for the compiled search's successor pool (f, row), >= n long."""
+def _pool() -> tuple[np.ndarray, np.ndarray]:
+    """This thread's scratch for the compiled search's successor pool (f, row)."""
     pool = getattr(_SCRATCH, "pool", None)
-    if pool is None or len(pool[0]) < n:
-        pool = (np.empty(n), np.empty(n, np.int64))
-        _SCRATCH.pool = pool
+    if pool is None:
+        pool = (np.empty(1 << 16), np.empty(1 << 16, np.int64))
     return pool
 
 

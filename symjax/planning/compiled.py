@@ -30,6 +30,31 @@ def _find(keys: np.ndarray, vals: np.ndarray, k0: int, k1: int, k2: int) -> int:
     return b
 
 
+@nb.njit(cache=True)
+def _grown(a: np.ndarray, n: int) -> np.ndarray:
+    """A copy of a with n rows, its rows first."""
+    out = np.empty((n,) + a.shape[1:], a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@nb.njit(cache=True)
+def _rehashed(keys: np.ndarray, vals: np.ndarray, at_least: int):
+    """The table's entries in a table of at least `at_least` buckets (a power of two)."""
+    buckets = keys.shape[0]
+    while buckets < at_least:
+        buckets *= 2
+    new_keys = np.empty((buckets, 3), np.int64)
+    new_vals = np.full(buckets, _EMPTY, np.int64)
+    for b in range(keys.shape[0]):
+        if vals[b] != _EMPTY:
+            k0, k1, k2 = keys[b, 0], keys[b, 1], keys[b, 2]
+            nb_ = _find(new_keys, new_vals, k0, k1, k2)
+            new_keys[nb_, 0], new_keys[nb_, 1], new_keys[nb_, 2] = k0, k1, k2
+            new_vals[nb_] = vals[b]
+    return new_keys, new_vals
+
+
 @_inline
 def _before(hf: np.ndarray, hb: np.ndarray, a: int, b: int) -> bool:
     """Heap order: lower f first, then the older batch."""
@@ -123,16 +148,17 @@ def astar_table(
     same arithmetic, when it is popped. Most successors are never popped, so they cost a few
     vectorised flops each, and the closed set holds only expanded nodes (<= max_expansions).
 
-    pf, pm: scratch for the pool, at least (max_expansions + 1) * M long (float64, int64): the
-    caller keeps them between searches, so their pages are not faulted in again each time.
+    pf, pm: scratch for the pool (float64, int64, any length): grown when an expansion might not
+    fit and returned, so that the caller keeps them between searches (their pages are then not
+    faulted in again each time). The other arrays start small and double as needed.
 
     Returns (goal successor as (expanded parent, row), or (-1, -1); the expanded nodes' parent
     [n] and row [n]; the goal's g and distance; (closest distance, its depth, parent, row);
-    expansions; generated; budget spent). Node 0 is the start."""
+    expansions; generated; budget spent; the pool). Node 0 is the start."""
     M = eff.shape[0]
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
     r2, fa = np.empty(M), np.empty(M)
-    n_max = max_expansions + 1
+    n_max = min(max_expansions + 1, 256)  # expanded nodes there is room for; doubles as needed
     pos = np.empty((n_max, 3))  # expanded nodes
     g = np.empty(n_max)
     depth = np.empty(n_max, np.int64)
@@ -148,9 +174,9 @@ def astar_table(
     rest = np.empty(n_max, np.int64)
     used = 0
     hf, hb = np.empty(n_max), np.empty(n_max, np.int64)  # open list: one entry per row of F
-    buckets = 16
-    while buckets < 2 * n_max:  # load factor <= 1/2
-        buckets *= 2
+    buckets = 2 * n_max  # load factor <= 1/2 (n_max is a power of two or the whole budget)
+    while buckets & (buckets - 1):
+        buckets += buckets & -buckets
     keys = np.empty((buckets, 3), np.int64)
     vals = np.full(buckets, _EMPTY, np.int64)  # bucket -> row of closed
     closed = np.empty((n_max, d_max + 1))  # prefix-min over depth of expanded g, per cell
@@ -169,6 +195,23 @@ def astar_table(
 
     while expand:
         # expand (px, py, pz) at depth d, cost gi, reached from expanded node i by row m_in
+        if expansions == n_max or used + M > pf.shape[0]:  # grow, rarely, outside the loops
+            if expansions == n_max:
+                n_max *= 2
+                pos, g, depth, parent = (
+                    _grown(pos, n_max),
+                    _grown(g, n_max),
+                    _grown(depth, n_max),
+                    _grown(parent, n_max),
+                )
+                row, start, count = _grown(row, n_max), _grown(start, n_max), _grown(count, n_max)
+                head_f, head_j = _grown(head_f, n_max), _grown(head_j, n_max)
+                head_n, head_at = _grown(head_n, n_max), _grown(head_at, n_max)
+                rest, hf, hb = _grown(rest, n_max), _grown(hf, n_max), _grown(hb, n_max)
+                closed = _grown(closed, n_max)
+                keys, vals = _rehashed(keys, vals, 2 * n_max)
+            if used + M > pf.shape[0]:
+                pf, pm = _grown(pf, 2 * (used + M)), _grown(pm, 2 * (used + M))
         k0, k1 = np.int64(np.rint(px / grid)), np.int64(np.rint(py / grid))
         k2 = np.int64(np.rint(pz / grid))
         b = _find(keys, vals, k0, k1, k2)
@@ -277,5 +320,5 @@ def astar_table(
     return (
         (found_parent, found_row), parent[:expansions], row[:expansions], found_g, found_dist,
         (best_dist, best_depth, best_parent, best_row),
-        expansions, generated, budget_spent,
+        expansions, generated, budget_spent, (pf, pm),
     )  # fmt: skip
