@@ -156,6 +156,7 @@ def astar_table(
     [n] and row [n]; the goal's g and distance; (closest distance, its depth, parent, row);
     expansions; generated; budget spent; the pool). Node 0 is the start."""
     M = eff.shape[0]
+    per_cell = 1.0 / grid  # multiplications: the cells are this kernel's own
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
     r2, fa = np.empty(M), np.empty(M)
     n_max = min(max_expansions + 1, 256)  # expanded nodes there is room for; doubles as needed
@@ -212,8 +213,8 @@ def astar_table(
                 keys, vals = _rehashed(keys, vals, 2 * n_max)
             if used + M > pf.shape[0]:
                 pf, pm = _grown(pf, 2 * (used + M)), _grown(pm, 2 * (used + M))
-        k0, k1 = np.int64(np.rint(px / grid)), np.int64(np.rint(py / grid))
-        k2 = np.int64(np.rint(pz / grid))
+        k0, k1 = np.int64(np.rint(px * per_cell)), np.int64(np.rint(py * per_cell))
+        k2 = np.int64(np.rint(pz * per_cell))
         b = _find(keys, vals, k0, k1, k2)
         if vals[b] == _EMPTY:
             keys[b, 0], keys[b, 1], keys[b, 2], vals[b] = k0, k1, k2, n_cells
@@ -232,7 +233,7 @@ def astar_table(
         # pass 1 (vectorised by LLVM): each successor's squared distance to the goal r2 (inf out
         # of the bounds) and f (inf too where n(p) exceeds the steps left)
         can = left > 0 and max_step > 0
-        step = max_step if max_step > 0 else 1.0
+        per_step = 1.0 / max_step if max_step > 0 else 1.0
         for m in range(M):
             x, y, z = px + ex[m], py + ey[m], pz + ez[m]
             inside = (x >= low[0]) & (x <= high[0]) & (y >= low[1]) & (y <= high[1])
@@ -240,7 +241,7 @@ def astar_table(
             dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
             q = dx * dx + dy * dy + dz * dz
             gap = max(0.0, np.sqrt(q) - eps)
-            ratio = gap / step - slack
+            ratio = gap * per_step - slack
             keep = inside & ((gap <= 0) | (can & (ratio <= left)))
             need = max(1.0, np.ceil(ratio)) if gap > 0 else 0.0
             h = gap + action_cost * need
@@ -307,8 +308,8 @@ def astar_table(
                 break
             if dd >= d_max:
                 continue
-            k0, k1 = np.int64(np.rint(x / grid)), np.int64(np.rint(y / grid))
-            b = _find(keys, vals, k0, k1, np.int64(np.rint(z / grid)))
+            k0, k1 = np.int64(np.rint(x * per_cell)), np.int64(np.rint(y * per_cell))
+            b = _find(keys, vals, k0, k1, np.int64(np.rint(z * per_cell)))
             if vals[b] != _EMPTY and closed[vals[b], dd] <= gm:
                 continue
             if expansions >= max_expansions:
