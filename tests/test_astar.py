@@ -309,3 +309,27 @@ def test_transitions_cache_follows_the_values():
     assert changed is not first and len(changed.cost) == 4 and len(first.cost) == 6
     assert not changed.effects.flags.writeable
     assert len(transitions(lib, both, PlanParams(grid=1.0)).cost) == 1
+
+
+def test_compiled_search_grows_its_arrays(engine):
+    """A long search outgrows the kernel's first 256 expanded nodes and a one-entry pool: it
+    grows them and finds the cost the numpy search finds (a grid fine enough for exact costs)."""
+    from symjax.planning import astar
+
+    if engine == "numpy":
+        pytest.skip("the kernel's arrays")
+    rng = np.random.default_rng(4)
+    lib = random_library(rng, 8, 10)
+    goal = START + lib[1, 4] + lib[5, 9] + lib[2, 7]
+    params = PlanParams(d_max=3, grid=1e-7, epsilon=0.003)
+    astar._SCRATCH.pool = (np.empty(1), np.empty(1, np.int64))
+    res = plan(lib, np.ones(8, bool), START, goal, params)
+    assert res.expansions > 512 and len(astar._SCRATCH.pool[0]) > 1000
+    astar.COMPILED = False
+    try:
+        ref = plan(lib, np.ones(8, bool), START, goal, params)
+    finally:
+        astar.COMPILED = True
+    assert res.reached and ref.reached
+    assert res.cost == pytest.approx(ref.cost, abs=1e-9)
+    check_consistent(res, lib, START, goal, params)
