@@ -170,3 +170,21 @@ def test_collect_schema(debug_cfg):
         assert math.isclose(r["steps_per_s"], r["batch"] * steps / r["seconds"])
     best = max(res["sweep"], key=lambda r: r["interactions_per_s"])
     assert (res["batch"], res["steps_per_s"]) == (best["batch"], best["steps_per_s"])
+
+
+def test_library_decoded_again_when_another_device_built_it(decoder_and_library):
+    """A library off by a device's matmul precision (0.1 mm) is decoded again here, keeping its
+    support; one off by a centimetre belongs to another network: no naive planner."""
+    from symjax.bench.plan import _checked
+    from symjax.library import EffectLibrary
+
+    decoder, library = decoder_and_library
+    same = _checked(decoder, library)
+    assert same[0] is decoder and same[1] is library and same[2] is None
+    near = EffectLibrary(library.E + np.float32(1e-4), library.support, library.threshold)
+    dec, redone, diff = _checked(decoder, near)
+    assert dec is decoder and diff == pytest.approx(1e-4, rel=0.05)
+    np.testing.assert_allclose(redone.E, library.E, atol=1e-6)
+    np.testing.assert_array_equal(redone.support, library.support)
+    far = EffectLibrary(library.E + np.float32(0.01), library.support, library.threshold)
+    assert _checked(decoder, far)[0] is None

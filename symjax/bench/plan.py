@@ -244,11 +244,11 @@ def bench_plan(
     agent_dir = resolve_agent(cfg, agent, data, progress)
     library = EffectLibrary.load(agent_dir / "library.npz")
     trained, why = load_trained(agent_dir)
-    decoder = None
+    decoder, redecoded = None, None
     if trained is not None:
         m, norm = trained.model(0), trained.norm
         s = trained.cfg.model
-        decoder = _checked(
+        decoder, library, redecoded = _checked(
             DecoderEffects(m, norm.effect_mean, norm.effect_std, s.s_o, s.s_a), library
         )
         if decoder is None:
@@ -268,15 +268,26 @@ def bench_plan(
     }
     if decoder is None:
         out["naive"] = why
+    if redecoded is not None:
+        out["library_redecoded_max_diff_m"] = redecoded
     return out
 
 
+_SAME_NETWORK_M = 1e-3  # decoded here vs the library: a device's matmul precision, not a network
+
+
 def _checked(decoder, library: EffectLibrary):
-    """The decoder if it reproduces the library's effects (to float32 round-off), else None."""
+    """(decoder, library, None) if the decoder reproduces the library's effects (to float32
+    round-off); (decoder, the library decoded here with the same support, the largest
+    difference in m) if it differs by less than _SAME_NETWORK_M, as a library built on a GPU
+    (TF32 matmuls) does on a CPU, so that the naive planner and the library agree;
+    else (None, library, None)."""
     n_a = library.E.shape[1]
-    for z_o in range(library.E.shape[0]):
-        e = decoder(z_o, np.arange(n_a))
-        if not np.allclose(e, library.E[z_o], atol=1e-5, rtol=1e-4):
-            return None
+    here = np.stack([decoder(z_o, np.arange(n_a)) for z_o in range(library.E.shape[0])])
     decoder.calls = 0
-    return decoder
+    if np.allclose(here, library.E, atol=1e-5, rtol=1e-4):
+        return decoder, library, None
+    diff = float(np.abs(here - library.E).max())
+    if diff < _SAME_NETWORK_M:
+        return decoder, EffectLibrary(here, library.support, library.threshold), diff
+    return None, library, None

@@ -81,6 +81,13 @@ def _plan_md(res: dict) -> list[str]:
         )
     if "reached_median_ms" in p:
         lines += ["", f"Plans that reach the goal: median {p['reached_median_ms']:.1f} ms."]
+    if "library_redecoded_max_diff_m" in p:
+        lines += [
+            "",
+            "The library was decoded again on this machine from the agent's network (it differed "
+            f"by up to {1000 * p['library_redecoded_max_diff_m']:.3f} mm, another device's "
+            "matmul precision), so that the naive planner plans over the same effects.",
+        ]
     lines += ["", f"Search engine: {p.get('engine', 'numpy')}."]
     if "numpy_engine" in p:
         q = p["numpy_engine"]
