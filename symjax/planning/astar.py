@@ -366,13 +366,13 @@ def _search_compiled(
     )
     _SCRATCH.pool = pool  # grown or not, it serves the next search
     if found[0] >= 0:
-        rows = _chain_rows(parent, row, int(found[0])) + [int(found[1])]
+        rows = _rows(parent, row, int(found[0]), int(found[1]))
         steps = [(int(tr.action[r]), int(tr.t[r])) for r in rows]
         positions = _chain(p0, tr.effects[rows])
         msg = reached(len(steps), float(dist), expansions)
         return PlanResult(steps, positions, True, float(dist), float(g), expansions, msg)
     b_dist, b_depth, b_parent, b_row = best
-    rows = _chain_rows(parent, row, int(b_parent)) + ([int(b_row)] if b_row >= 0 else [])
+    rows = _rows(parent, row, int(b_parent), int(b_row))
     return _closest(
         tr, p0, goal, params, (float(b_dist), int(b_depth), rows), expansions, generated,
         bool(budget_spent),
@@ -388,15 +388,6 @@ def _pool() -> tuple[np.ndarray, np.ndarray]:
 
 
 _SCRATCH = threading.local()
-
-
-def _chain_rows(parent: np.ndarray, row: np.ndarray, node: int) -> list[int]:
-    """Transitions rows from the root to expanded node `node` (none for the root or -1)."""
-    rows = []
-    while node >= 0 and row[node] >= 0:
-        rows.append(int(row[node]))
-        node = int(parent[node])
-    return rows[::-1]
 
 
 def _closest_by_beam(
@@ -462,8 +453,9 @@ def _cheapest_per_cell_depth(
     return first, cells[first]
 
 
-def _rows(node_parent: list[int], node_m: list[int], parent: int, row: int) -> list[int]:
-    """Transitions rows from the root to the node made by `row` from expanded node `parent`."""
+def _rows(node_parent: Any, node_m: Any, parent: int, row: int) -> list[int]:
+    """Transitions rows from the root to the node made by `row` from expanded node `parent`;
+    node_parent, node_m: the expanded nodes' parent and row (lists, or the kernel's arrays)."""
     rows = [] if row < 0 else [row]
     while parent >= 0 and node_m[parent] >= 0:
         rows.append(node_m[parent])

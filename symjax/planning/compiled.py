@@ -98,22 +98,28 @@ def _pop(hf: np.ndarray, hb: np.ndarray, size: int) -> int:
 
 
 @_inline
-def _select(pf: np.ndarray, lo: int, hi: int, K: int, hf_: np.ndarray, hi_: np.ndarray) -> int:
-    """The up to K smallest finite entries of pf[lo:hi] into hf_[:k] (ascending f; ties: the
+def _insert(hf_: np.ndarray, hi_: np.ndarray, k: int, v: float, j: int) -> int:
+    """Offer (v, j) to the ascending head hf_[:k], hi_[:k] of at most _HEAD entries (ties: the
+    earlier first; when full, the largest drops out). Returns the head's new length."""
+    if k == _HEAD and v >= hf_[_HEAD - 1]:
+        return k
+    p = k if k < _HEAD else _HEAD - 1  # insertion point, from the end
+    while p > 0 and hf_[p - 1] > v:
+        if p < _HEAD:
+            hf_[p], hi_[p] = hf_[p - 1], hi_[p - 1]
+        p -= 1
+    hf_[p], hi_[p] = v, j
+    return k + 1 if k < _HEAD else k
+
+
+@_inline
+def _select(pf: np.ndarray, lo: int, hi: int, hf_: np.ndarray, hi_: np.ndarray) -> int:
+    """The up to _HEAD smallest finite entries of pf[lo:hi] into hf_[:k] (ascending f; ties: the
     lower index first) and their indices into hi_[:k]; they become inf in pf. Returns k."""
     k = 0
     for j in range(lo, hi):
-        v = pf[j]
-        if v == np.inf or (k == K and v >= hf_[K - 1]):
-            continue
-        p = k if k < K else K - 1  # insertion point, from the end
-        while p > 0 and hf_[p - 1] > v:
-            if p < K:
-                hf_[p], hi_[p] = hf_[p - 1], hi_[p - 1]
-            p -= 1
-        hf_[p], hi_[p] = v, j
-        if k < K:
-            k += 1
+        if pf[j] != np.inf:
+            k = _insert(hf_, hi_, k, pf[j], j)
     for t in range(k):
         pf[hi_[t]] = np.inf
     return k
@@ -267,16 +273,7 @@ def astar_table(
             j = used + kept
             pf[j], pm[j] = v, m
             kept += 1
-            if k == _HEAD and v >= hfe[_HEAD - 1]:
-                continue
-            t = k if k < _HEAD else _HEAD - 1  # insertion point, from the end
-            while t > 0 and hfe[t - 1] > v:
-                if t < _HEAD:
-                    hfe[t], hje[t] = hfe[t - 1], hje[t - 1]
-                t -= 1
-            hfe[t], hje[t] = v, j
-            if k < _HEAD:
-                k += 1
+            k = _insert(hfe, hje, k, v, j)
         if kept > 0:
             for t in range(k):
                 pf[hje[t]] = np.inf  # taken into the head
@@ -294,7 +291,7 @@ def astar_table(
             m = pm[head_j[e, t]]
             head_at[e] = t + 1
             if t + 1 == head_n[e] and rest[e] > 0:  # the head is used up: the next _HEAD
-                k = _select(pf, start[e], start[e] + count[e], _HEAD, head_f[e], head_j[e])
+                k = _select(pf, start[e], start[e] + count[e], head_f[e], head_j[e])
                 head_n[e], head_at[e], rest[e] = k, 0, rest[e] - k
             if head_at[e] < head_n[e]:  # the expansion's next successor takes its place
                 _push(hf, hb, size, head_f[e, head_at[e]], e)
