@@ -80,3 +80,15 @@ def test_mjx_warp_and_c_agree_on_a_push_and_a_grasp(sim_cfg):
     c, m = readings(scenes[0], c, 0.5), readings(scenes[0], sens, 0.5)
     _assert_agree(c, m)
     assert m["positions"][1, -1, 2] - m["positions"][1, 0, 2] > 0.04  # lifted the cube
+
+
+def test_warp_overflow_bits_refuse_the_batch_and_iteration_limits_do_not():
+    """A world that overflowed a MuJoCo Warp buffer lost contacts: the batch is refused, naming
+    the buffer; reaching the solver's iteration limits (bits 9, 10) is normal."""
+    from symjax.sim.backends import BackendError, _check_overflow
+
+    _check_overflow(np.array([0, 1 << 9, (1 << 9) | (1 << 10)], np.int32))
+    with pytest.raises(BackendError, match=r"convex collision calls \(naccdmax\).* 1 of 3 worlds"):
+        _check_overflow(np.array([0, (1 << 4) | (1 << 9), 1 << 10], np.int32))
+    with pytest.raises(BackendError, match=r"constraint rows.*contacts \(naconmax\).* 2 of 2"):
+        _check_overflow(np.array([1, 1 << 3], np.int32))

@@ -201,10 +201,11 @@ class CpuEngine:
         self._pool.close()
 
 
-def _rollout_fn(model_of, dx0, n_sub: int):
+def _rollout_fn(model_of, dx0, n_sub: int, flags: bool = False):
     """One scene's MJX rollout: (k [] its index in the group, qpos [nq], ctrl [T, 7]) ->
     (sensordata [T, ns] at the control points, final qpos, final qvel); model_of(k) gives its
-    model."""
+    model. With `flags` (MuJoCo Warp) it also returns the world's overflow bits, which Warp
+    sets and never clears during the run."""
     import jax
     import jax.numpy as jnp
     from mujoco import mjx
@@ -223,13 +224,40 @@ def _rollout_fn(model_of, dx0, n_sub: int):
             return dx, dx.sensordata
 
         dx, sens = jax.lax.scan(point, dx0.replace(qpos=qpos), steps)
-        return sens, dx.qpos, dx.qvel
+        return (sens, dx.qpos, dx.qvel) + ((dx._impl.overflow,) if flags else ())
 
     return one
 
 
 # (ids of a group's scenes, n_sub, impl) -> (scenes, rollout): one compile per group and shape
 _MJX_FNS: dict = {}
+
+
+# MuJoCo Warp's buffer overflows (mujoco_warp OverflowType bits): any of them means a world lost
+# contacts or constraint rows. Its other bits (solver and line-search iteration limits reached)
+# are normal, as in C MuJoCo.
+OVERFLOWS = {
+    1 << 0: "constraint rows (njmax)",
+    1 << 1: "constraint nonzeros (njmax_nnz)",
+    1 << 2: "broadphase pairs (naconmax)",
+    1 << 3: "contacts (naconmax)",
+    1 << 4: "convex collision calls (naccdmax)",
+    1 << 5: "height-field contacts",
+    1 << 7: "island dofs (nvmax)",
+    1 << 8: "EPA horizon",
+}
+
+
+def _check_overflow(bits: np.ndarray) -> None:
+    """Raises when any world of a MuJoCo Warp rollout overflowed one of its buffers."""
+    bits = np.asarray(bits).astype(np.int64)
+    hit = [name for bit, name in OVERFLOWS.items() if (bits & bit).any()]
+    if hit:
+        n = int((bits & sum(OVERFLOWS)).astype(bool).sum())
+        raise BackendError(
+            f"MuJoCo Warp overflowed its {', '.join(hit)} buffers in {n} of {len(bits)} worlds: "
+            "their contacts would be wrong, so the batch is refused"
+        )
 
 
 class MjxEngine:
@@ -295,7 +323,11 @@ class MjxEngine:
         """A rollout on MuJoCo Warp. Its contact and constraint buffers are sized up front
         (naconmax counts contacts over all worlds of a batch), so there is one jitted rollout per
         (padded) batch size; each world gets room for as many contacts and constraint rows as
-        MJX-JAX allots this scene (its static slots: an upper bound), at least 64 and 256."""
+        MJX-JAX allots this scene (its static slots: an upper bound), at least 64 and 256, and
+        for one convex (GJK/EPA) call per geom pair that passes the collision filter (an exact
+        bound: Warp's default, naconmax, sized its EPA buffers 8x larger for these scenes and ran
+        out of an H100's memory above 16,384 worlds). A world that overflows a buffer anyway is
+        an error (OVERFLOWS), never a silently dropped contact."""
         import functools
 
         import jax
@@ -308,11 +340,18 @@ class MjxEngine:
         probe = mjx.make_data(mx_jax)
         per_world = max(64, int(probe._impl.contact.dist.shape[0]))
         njmax = max(256, int(probe._impl.efc_J.shape[0]))
+        ccd_per_world = max(1, len(mx._impl.nxn_geom_pair_filtered))
 
         @functools.cache
         def for_batch(batch: int):
-            dx0 = mjx.make_data(scene.m, impl="warp", naconmax=batch * per_world, njmax=njmax)
-            return jax.jit(jax.vmap(_rollout_fn(lambda k: mx, dx0, n_sub)))
+            dx0 = mjx.make_data(
+                scene.m,
+                impl="warp",
+                naconmax=batch * per_world,
+                naccdmax=batch * ccd_per_world,
+                njmax=njmax,
+            )
+            return jax.jit(jax.vmap(_rollout_fn(lambda k: mx, dx0, n_sub, flags=True)))
 
         return lambda k, qpos, ctrl: for_batch(len(qpos))(k, qpos, ctrl)
 
@@ -337,7 +376,10 @@ class MjxEngine:
         def fetch(out, n):
             from symjax.sharding import to_host
 
-            return Rollout(*(x[:n] for x in to_host(out)))
+            out = [x[:n] for x in to_host(out)]
+            if len(out) == 4:  # MuJoCo Warp's per-world overflow bits
+                _check_overflow(out.pop())
+            return Rollout(*out)
 
         return _gather(self.groups, which, run_group, fetch)
 
