@@ -333,3 +333,51 @@ def test_compiled_search_grows_its_arrays(engine):
     assert res.reached and ref.reached
     assert res.cost == pytest.approx(ref.cost, abs=1e-9)
     check_consistent(res, lib, START, goal, params)
+
+
+def test_gauge_facets_bound_every_move():
+    """a · e_m <= cost_m for every facet and row (random libraries, a planar one, zero moves of
+    zero cost), so the gauge heuristic is admissible and consistent."""
+    from symjax.planning.domain import gauge_facets, transitions
+
+    rng = np.random.default_rng(7)
+    planar = random_library(rng, 3, 4)
+    planar[..., 2] = 0.0  # pushes only: qhull sees a flat set, the fixed directions serve
+    still = random_library(rng, 2, 3)
+    still[0] = 0.0
+    # facets not through the origin: many where the moves surround it, one for three moves
+    cases = [(random_library(rng, 5, 6), 0.02, 20), (planar, 0.02, 8), (still, 0.0, 1)]
+    for lib, c, n_facets in cases:
+        tr = transitions(lib, np.ones(len(lib), bool), PlanParams(action_cost=c, grid=1e-7))
+        a = gauge_facets(tr.effects, tr.cost)
+        assert len(a) >= n_facets
+        assert np.all(a @ tr.effects.T <= tr.cost[None] + 0.0)
+
+
+def test_gauge_heuristic_is_tight_for_axis_moves_and_saves_expansions(monkeypatch):
+    """Moves of 2.5 cm along ±x and ±y: a goal 15 cm x 30 cm away costs the L1 path (18 moves:
+    the goal ball is smaller than a move), which the distance bound underestimates by a third
+    and the gauge gives exactly; every search finds that cost, the gauge ones with a fifth
+    fewer expansions (one node at a time: the numpy search's groups of 16 would hide it on a
+    lattice this small)."""
+    from symjax.planning import astar
+    from symjax.planning.domain import check_start_goal, search_facets, transitions
+
+    monkeypatch.setattr(astar, "_GROUP", 1)
+    lib = np.zeros((4, 1, 3))
+    lib[0, 0, 0] = lib[1, 0, 1] = 0.025
+    lib[2, 0, 0] = lib[3, 0, 1] = -0.025
+    goal = START + [0.15, 0.3, 0.0]
+    params = PlanParams(d_max=19, epsilon=1e-3, grid=1e-3)
+    w = 0.025 + params.action_cost  # a move's cost
+    tr = transitions(lib, np.ones(4, bool), params)
+    p0, g = check_start_goal(START, goal, params)
+    a, a_eps = search_facets(tr, p0, g, params)
+    bound = float(np.max(a @ (g - p0) - a_eps))
+    assert bound == pytest.approx(18 * w - 1e-3 * np.sqrt(2) * w / 0.025)
+    res = {k: plan(lib, np.ones(4, bool), START, goal, dataclasses.replace(params, gauge_facets=k))
+           for k in (0, 8, 1000)}  # fmt: skip
+    for r in res.values():
+        assert r.reached and r.cost == pytest.approx(18 * w, abs=1e-9)
+    assert res[8].expansions < 0.85 * res[0].expansions
+    assert res[1000].expansions == res[8].expansions

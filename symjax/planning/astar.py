@@ -21,6 +21,7 @@ from symjax.planning.domain import (
     in_bounds,
     not_reached,
     reached,
+    search_facets,
     transitions,
 )
 
@@ -97,8 +98,13 @@ def plan(
     path into the goal ball travels at least `gap` and needs at least n(p) steps, each costing its
     length plus action_cost; n = 0 reduces it to the plain max(0, ||p - goal|| - epsilon). It is
     consistent: one step of length l <= L changes gap by at most l and n by at most 1, so
-    h(p) - h(p') <= l + action_cost = step cost. Popped f therefore never decreases and the first
-    goal popped is optimal. A successor whose n exceeds the steps left under d_max is dropped.
+    h(p) - h(p') <= l + action_cost = step cost. The heuristic is the larger of that and the
+    gauge bound of `domain.search_facets` (params.gauge_facets facets of the polytope made by
+    the moves per unit cost, chosen once per search; also admissible and consistent, and a max
+    of consistent bounds is one), which also sees that moves pointing the wrong way cost detours:
+    on the paper library it cuts the median expansions by about a quarter. Popped f therefore
+    never decreases and the first goal popped is optimal. A successor whose n exceeds the steps
+    left under d_max is dropped.
 
     Closed set: position cell round(p / grid) -> smallest depth it was expanded at. A popped node
     is skipped when its cell was expanded at a depth <= its own: with a consistent heuristic the
@@ -160,7 +166,10 @@ def search(
     grid = _Grid(params)
     node_parent: list[int] = []  # expanded nodes: parent node and the transitions row into them
     node_m: list[int] = []
+    fac, fac_eps = search_facets(tr, p0, goal, params)
     h0 = float(_heuristic(np.array([d0]), eps, action_cost, max_step)[0][0])
+    at0 = _gauge_at(fac, fac_eps, goal, p0[:, None])
+    h0 = max(h0, float(_gauge(at0, np.zeros_like(at0))[0]))
     root = _Batch(
         np.array([-1]),
         np.array([0]),
@@ -218,6 +227,7 @@ def search(
         k = len(group)
         nodes = np.arange(len(node_m) - k, len(node_m))
         pos = np.stack([p for p, _, _ in group], axis=1)  # [3, k]
+        at = _gauge_at(fac, fac_eps, goal, pos)  # [K, k]
         g0 = np.array([g for _, g, _ in group])
         dep = np.array([d for _, _, d in group])
         if successors is None:
@@ -259,6 +269,10 @@ def search(
             first, cells = _cheapest_per_cell_depth(cells, dep[parent] + 1, g, d_max, goal_hit)
             dist_k = dist.ravel()[keep[first]]
             h = _heuristic(dist_k, eps, action_cost, max_step)[0]
+            if len(fac):
+                pf = parent[first]
+                moves = eff[:, pf if cost is not None else 0, m[first]]  # [3, n]
+                h = np.maximum(h, _gauge(at[:, pf], _dot(fac, moves)))
             g = g[first]
             f = g + h + _TIE * h
             sort = np.argsort(f)
@@ -347,6 +361,7 @@ def _search_compiled(
 ) -> PlanResult:
     """`search` over tr's own rows by the compiled kernel; the closest end as the numpy search
     gives it when the goal is not reached."""
+    fac, fac_eps = search_facets(tr, p0, goal, params)
     found, parent, row, g, dist, best, expansions, generated, budget_spent, pool = kernel(
         np.ascontiguousarray(tr.effects, np.float64),
         np.ascontiguousarray(tr.cost, np.float64),
@@ -362,6 +377,8 @@ def _search_compiled(
         int(params.max_expansions),
         _SLACK,
         _TIE,
+        fac,
+        fac_eps,
         *_pool(),
     )
     _SCRATCH.pool = pool  # grown or not, it serves the next search
@@ -431,6 +448,24 @@ def _heuristic(
     with np.errstate(divide="ignore"):  # a library that cannot move needs infinitely many steps
         need = np.where(gap > 0, np.maximum(1, np.ceil(gap / max_step - _SLACK)), 0)
     return gap + action_cost * need, need
+
+
+def _dot(fac: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """fac [K, 3] · v [3, n] -> [K, n], in the order of operations the compiled kernel uses."""
+    return fac[:, :1] * v[0] + fac[:, 1:2] * v[1] + fac[:, 2:3] * v[2]
+
+
+def _gauge_at(fac: np.ndarray, fac_eps: np.ndarray, goal: np.ndarray, pos: np.ndarray):
+    """a_k · (goal - p) - epsilon |a_k| [K, n] at nodes pos [3, n] (`search_facets`)."""
+    return _dot(fac, goal[:, None] - pos) - fac_eps[:, None]
+
+
+def _gauge(at_parent: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """The gauge bound [n] of successors p + e from their parents' `_gauge_at` [K, n] and
+    a_k · e [K, n]: max(0, max_k a_k · (goal - p) - epsilon |a_k| - a_k · e)."""
+    if len(at_parent) == 0:
+        return np.zeros(at_parent.shape[1])
+    return np.maximum(0.0, (at_parent - moved).max(axis=0))
 
 
 def _cheapest_per_cell_depth(

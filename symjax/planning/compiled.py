@@ -141,12 +141,15 @@ def astar_table(
     max_expansions: int,
     slack: float,
     tie: float,
+    fac: np.ndarray,
+    fac_eps: np.ndarray,
     pf: np.ndarray,
     pm: np.ndarray,
 ):
     """A* from p0 [3] to goal [3] over successors p + eff[m] (cost[m]), as `astar.search`
-    documents it: heuristic, pruning to the steps left, goal test when popped, closed set of
-    (cell, depth, g) checked when popped; expanded one node at a time.
+    documents it: heuristic (the distance bound, and the gauge of facets fac [K, 3] with
+    fac_eps [K] = epsilon |fac_k|, `domain.search_facets`), pruning to the steps left, goal test
+    when popped, closed set of (cell, depth, g) checked when popped; expanded one node at a time.
 
     Successors are not made into nodes when generated: an expansion writes only the f and row
     of each kept successor into a pool, the open list holds one entry per expansion (its open
@@ -164,7 +167,12 @@ def astar_table(
     M = eff.shape[0]
     per_cell = 1.0 / grid  # multiplications: the cells are this kernel's own
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
-    r2, fa = np.empty(M), np.empty(M)
+    r2, fa, hg = np.empty(M), np.empty(M), np.zeros(M)
+    K = fac.shape[0]
+    ae = np.empty((K, M))  # fac_k · e_m, as astar._dot computes it
+    for k in range(K):
+        for m in range(M):
+            ae[k, m] = fac[k, 0] * ex[m] + fac[k, 1] * ey[m] + fac[k, 2] * ez[m]
     n_max = min(max_expansions + 1, 256)  # expanded nodes there is room for; doubles as needed
     pos = np.empty((n_max, 3))  # expanded nodes
     g = np.empty(n_max)
@@ -240,6 +248,13 @@ def astar_table(
         # of the bounds) and f (inf too where n(p) exceeds the steps left)
         can = left > 0 and max_step > 0
         per_step = 1.0 / max_step if max_step > 0 else 1.0
+        if K > 0:  # the gauge bound of each successor, max(0, max_k at_k - fac_k · e_m)
+            hg[:] = 0.0
+            gx, gy, gz = goal[0] - px, goal[1] - py, goal[2] - pz
+            for k in range(K):
+                at = fac[k, 0] * gx + fac[k, 1] * gy + fac[k, 2] * gz - fac_eps[k]
+                for m in range(M):
+                    hg[m] = max(hg[m], at - ae[k, m])
         for m in range(M):
             x, y, z = px + ex[m], py + ey[m], pz + ez[m]
             inside = (x >= low[0]) & (x <= high[0]) & (y >= low[1]) & (y <= high[1])
@@ -250,7 +265,7 @@ def astar_table(
             ratio = gap * per_step - slack
             keep = inside & ((gap <= 0) | (can & (ratio <= left)))
             need = max(1.0, np.ceil(ratio)) if gap > 0 else 0.0
-            h = gap + action_cost * need
+            h = max(gap + action_cost * need, hg[m])
             r2[m] = q if inside else np.inf
             fa[m] = (gi + cost[m]) + h + tie * h if keep else np.inf
         # pass 2: the closest end, and the kept successors into the pool, the _HEAD of lowest f

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import numpy as np
@@ -13,7 +14,9 @@ class PlanParams:
     """A* settings; mirrors `symjax.config.PlanConfig` (bounds_z is planner-only).
 
     Bounds are the box the object may be planned into (m, world frame); `grid` is the closed-set
-    cell (m); `min_t` the shortest partial execution (control points, 1-based).
+    cell (m); `min_t` the shortest partial execution (control points, 1-based); `gauge_facets`
+    how many facets of the library's gauge the heuristic uses per search (`search_facets`;
+    0: the distance bound alone).
     """
 
     d_max: int = 4
@@ -22,6 +25,7 @@ class PlanParams:
     max_expansions: int = 20000
     grid: float = 0.01
     min_t: int = 1
+    gauge_facets: int = 8
     bounds_x: tuple[float, float] = (0.25, 1.15)
     bounds_y: tuple[float, float] = (-0.55, 0.55)
     bounds_z: tuple[float, float] = (-0.05, 0.6)
@@ -34,6 +38,7 @@ class PlanParams:
             "max_expansions >= 0": self.max_expansions >= 0,
             "grid > 0": self.grid > 0,
             "min_t >= 1": self.min_t >= 1,
+            "gauge_facets >= 0": self.gauge_facets >= 0,
         }
         for name in ("bounds_x", "bounds_y", "bounds_z"):
             lo, hi = getattr(self, name)
@@ -90,6 +95,14 @@ class Transitions:
     cost: np.ndarray
     action: np.ndarray
     t: np.ndarray
+
+    @functools.cached_property
+    def facets(self) -> np.ndarray:
+        """The facets [F, 3] of the moves' gauge (`gauge_facets`), made on first use: a search
+        needs them once, the decoder-in-the-loop planner's per-node successors never."""
+        a = gauge_facets(self.effects, self.cost)
+        a.flags.writeable = False
+        return a
 
     @property
     def max_step(self) -> float:
@@ -173,6 +186,57 @@ def _transitions(lib: np.ndarray, mask: np.ndarray, params: PlanParams) -> Trans
     for x in arrays:
         x.flags.writeable = False
     return Transitions(*arrays)
+
+
+def gauge_facets(effects: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """Facets a [F, 3] with a · e_m <= cost_m for every move e_m [M, 3] of cost_m [M] > 0.
+
+    They bound the cost of any path: moves summing to δ cost at least a · δ for every facet,
+    since Σ cost_m >= Σ a · e_m = a · δ. The tightest such bound is the gauge of the convex hull
+    of 0 and the points e_m / cost_m (the cheapest way to make δ from moves used any real number
+    of times), and its facets not through the origin, scaled to a · x <= 1, are these a. Qhull
+    computes them; the effects of a library whose moves span less than three dimensions (or too
+    few of them for a hull) give facets from 26 fixed directions instead (a looser polytope
+    around the same points). Each a is then scaled down by its round-off (and 1e-9), so that the
+    bound holds for every row as computed."""
+    ok = cost > 0  # a zero move of zero cost bounds nothing
+    pts = effects[ok] / cost[ok, None]
+    a = np.zeros((0, 3))
+    if len(pts) >= 3:
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            eq = ConvexHull(np.vstack([np.zeros(3), pts])).equations  # n · x + c <= 0 inside
+            off = -eq[:, 3]
+            a = eq[off > 1e-12, :3] / off[off > 1e-12, None]
+        except QhullError:
+            pass
+    if len(a) == 0 and len(pts):
+        d = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T
+        d = d[np.any(d != 0, axis=1)] / np.linalg.norm(d[np.any(d != 0, axis=1)], axis=1)[:, None]
+        reach = (d @ pts.T).max(axis=1)  # how far along d the points go
+        a = d[reach > 1e-12] / reach[reach > 1e-12, None]
+    if len(a):
+        over = (a @ pts.T).max(axis=1)  # 1 up to qhull's round-off; 1e-9 more leaves a margin
+        a = a / (np.maximum(1.0, over) * (1.0 + 1e-9))[:, None]
+        a = a[(a @ effects[ok].T <= cost[ok]).all(axis=1)]  # none, unless round-off is extreme
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def search_facets(
+    tr: Transitions, p0: np.ndarray, goal: np.ndarray, params: PlanParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """The params.gauge_facets facets of tr (a [K, 3]) that bound the start's cost to the goal
+    ball most, and epsilon * |a| [K]: the search's heuristic is the larger of the distance bound
+    and max_k a_k · (goal - p) - epsilon |a_k| (the cheapest point of the goal ball, for each
+    facet), or max(0, ...). A fixed set of facets per search keeps that a function of p alone,
+    and it is consistent: one move e_m changes it by at most max_k a_k · e_m <= cost_m."""
+    a = tr.facets
+    if len(a) == 0 or params.gauge_facets == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    a_eps = params.epsilon * np.sqrt((a * a).sum(axis=1))
+    top = np.argsort(-(a @ (goal - p0) - a_eps), kind="stable")[: params.gauge_facets]
+    return np.ascontiguousarray(a[top]), np.ascontiguousarray(a_eps[top])
 
 
 def _cheapest_per_effect_cell(effects: np.ndarray, cost: np.ndarray, cell: float) -> np.ndarray:
