@@ -312,8 +312,9 @@ def test_transitions_cache_follows_the_values():
 
 
 def test_compiled_search_grows_its_arrays(engine):
-    """A long search outgrows the kernel's first 256 expanded nodes and a one-entry pool: it
-    grows them and finds the cost the numpy search finds (a grid fine enough for exact costs)."""
+    """A long search outgrows the kernel's first 256 expanded nodes and uses up heads of 16
+    successors: it grows its arrays, selects the next heads, and finds the cost the numpy search
+    finds (a grid fine enough for exact costs)."""
     from symjax.planning import astar
 
     if engine == "numpy":
@@ -322,9 +323,8 @@ def test_compiled_search_grows_its_arrays(engine):
     lib = random_library(rng, 8, 10)
     goal = START + lib[1, 4] + lib[5, 9] + lib[2, 7]
     params = PlanParams(d_max=3, grid=1e-7, epsilon=0.003)
-    astar._SCRATCH.pool = (np.empty(1), np.empty(1, np.int64))
     res = plan(lib, np.ones(8, bool), START, goal, params)
-    assert res.expansions > 512 and len(astar._SCRATCH.pool[0]) > 1000
+    assert res.expansions > 512
     astar.COMPILED = False
     try:
         ref = plan(lib, np.ones(8, bool), START, goal, params)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import heapq
 import itertools
-import threading
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -362,7 +361,7 @@ def _search_compiled(
     """`search` over tr's own rows by the compiled kernel; the closest end as the numpy search
     gives it when the goal is not reached."""
     fac, fac_eps = search_facets(tr, p0, goal, params)
-    found, parent, row, g, dist, best, expansions, generated, budget_spent, pool = kernel(
+    found, parent, row, g, dist, best, expansions, generated, budget_spent = kernel(
         np.ascontiguousarray(tr.effects, np.float64),
         np.ascontiguousarray(tr.cost, np.float64),
         p0,
@@ -379,9 +378,7 @@ def _search_compiled(
         _TIE,
         fac,
         fac_eps,
-        *_pool(),
     )
-    _SCRATCH.pool = pool  # grown or not, it serves the next search
     if found[0] >= 0:
         rows = _rows(parent, row, int(found[0]), int(found[1]))
         steps = [(int(tr.action[r]), int(tr.t[r])) for r in rows]
@@ -394,17 +391,6 @@ def _search_compiled(
         tr, p0, goal, params, (float(b_dist), int(b_depth), rows), expansions, generated,
         bool(budget_spent),
     )  # fmt: skip
-
-
-def _pool() -> tuple[np.ndarray, np.ndarray]:
-    """This thread's scratch for the compiled search's successor pool (f, row)."""
-    pool = getattr(_SCRATCH, "pool", None)
-    if pool is None:
-        pool = (np.empty(1 << 16), np.empty(1 << 16, np.int64))
-    return pool
-
-
-_SCRATCH = threading.local()
 
 
 def _closest_by_beam(
@@ -568,7 +554,4 @@ def brute_force(
 
 def _chain(p0: np.ndarray, effects: np.ndarray) -> np.ndarray:
     """Positions [k+1, 3] from p0 [3] adding effects [k, 3] one at a time (as the search does)."""
-    positions = [p0]
-    for e in effects:
-        positions.append(positions[-1] + e)
-    return np.stack(positions)
+    return np.cumsum(np.vstack([p0[None], effects]), axis=0)  # sequential, in row order

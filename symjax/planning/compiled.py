@@ -6,7 +6,7 @@ import numba as nb
 import numpy as np
 
 _EMPTY = np.iinfo(np.int64).min  # an unused hash-table bucket
-_HEAD = 16  # successors of an expansion kept sorted for the open list; the rest wait unsorted
+_HEAD = 16  # successors of an expansion kept sorted for the open list; the rest only counted
 
 # Helpers are inlined: a call that passes arrays costs an atomic refcount pair, which in the
 # successor loop took most of the time.
@@ -113,16 +113,47 @@ def _insert(hf_: np.ndarray, hi_: np.ndarray, k: int, v: float, j: int) -> int:
 
 
 @_inline
-def _select(pf: np.ndarray, lo: int, hi: int, hf_: np.ndarray, hi_: np.ndarray) -> int:
-    """The up to _HEAD smallest finite entries of pf[lo:hi] into hf_[:k] (ascending f; ties: the
-    lower index first) and their indices into hi_[:k]; they become inf in pf. Returns k."""
-    k = 0
-    for j in range(lo, hi):
-        if pf[j] != np.inf:
-            k = _insert(hf_, hi_, k, pf[j], j)
-    for t in range(k):
-        pf[hi_[t]] = np.inf
-    return k
+def _successor_f(
+    fa, r2, hg, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac, fac_eps, ae,
+    eps, action_cost, d_max, max_step, slack, tie,
+):  # fmt: skip
+    """f of every successor of (px, py, pz) at depth d and cost gi into fa [M] (inf where out of
+    the bounds or where n(p) exceeds the steps left) and its squared distance to the goal into
+    r2 [M] (inf out of the bounds); returns how many lie inside the bounds. Vectorised by LLVM
+    (a min reduction in the loop would stop that); the same arithmetic every time it runs for a
+    node."""
+    M = fa.shape[0]
+    K = fac.shape[0]
+    left = d_max - d - 1
+    can = left > 0 and max_step > 0
+    per_step = 1.0 / max_step if max_step > 0 else 1.0
+    if K > 0:  # the gauge bound of each successor, max(0, max_k at_k - fac_k · e_m)
+        hg[:] = 0.0
+        gx, gy, gz = goal[0] - px, goal[1] - py, goal[2] - pz
+        for k in range(K):
+            at = fac[k, 0] * gx + fac[k, 1] * gy + fac[k, 2] * gz - fac_eps[k]
+            for m in range(M):
+                hg[m] = max(hg[m], at - ae[k, m])
+    n_in = 0
+    # invariants as locals: loads from the arrays inside the loop could alias its stores,
+    # which keeps LLVM from vectorising it
+    lx, ly, lz, ux, uy, uz = low[0], low[1], low[2], high[0], high[1], high[2]
+    gx, gy, gz = goal[0], goal[1], goal[2]
+    for m in range(M):
+        x, y, z = px + ex[m], py + ey[m], pz + ez[m]
+        inside = (x >= lx) & (x <= ux) & (y >= ly) & (y <= uy) & (z >= lz) & (z <= uz)
+        dx, dy, dz = x - gx, y - gy, z - gz
+        q = dx * dx + dy * dy + dz * dz
+        gap = max(0.0, np.sqrt(q) - eps)
+        ratio = gap * per_step - slack
+        keep = inside & ((gap <= 0) | (can & (ratio <= left)))
+        need = max(1.0, np.ceil(ratio)) if gap > 0 else 0.0
+        h = max(gap + action_cost * need, hg[m])
+        q = q if inside else np.inf
+        r2[m] = q
+        n_in += 1 if inside else 0
+        fa[m] = (gi + cost[m]) + h + tie * h if keep else np.inf
+    return n_in
 
 
 @nb.njit(cache=True)
@@ -143,27 +174,24 @@ def astar_table(
     tie: float,
     fac: np.ndarray,
     fac_eps: np.ndarray,
-    pf: np.ndarray,
-    pm: np.ndarray,
 ):
     """A* from p0 [3] to goal [3] over successors p + eff[m] (cost[m]), as `astar.search`
     documents it: heuristic (the distance bound, and the gauge of facets fac [K, 3] with
     fac_eps [K] = epsilon |fac_k|, `domain.search_facets`), pruning to the steps left, goal test
     when popped, closed set of (cell, depth, g) checked when popped; expanded one node at a time.
 
-    Successors are not made into nodes when generated: an expansion writes only the f and row
-    of each kept successor into a pool, the open list holds one entry per expansion (its open
-    successor of lowest f), and a successor's position, g and distance are recomputed, with the
-    same arithmetic, when it is popped. Most successors are never popped, so they cost a few
-    vectorised flops each, and the closed set holds only expanded nodes (<= max_expansions).
-
-    pf, pm: scratch for the pool (float64, int64, any length): grown when an expansion might not
-    fit and returned, so that the caller keeps them between searches (their pages are then not
-    faulted in again each time). The other arrays start small and double as needed.
+    Successors are not made into nodes when generated (partial expansion): an expansion keeps
+    only the _HEAD successors of lowest (f, row), sorted, and counts the others; the open list
+    holds one entry per expansion, its next successor. When an expansion's head is used up and
+    it has successors left, their f are computed again (the same arithmetic, `_successor_f`) and
+    the next _HEAD after the last one taken form its head. A successor's position, g and distance
+    are recomputed, with the same arithmetic, when it is popped. Most successors are never
+    popped, so they cost a few vectorised flops and one comparison each, and the closed set
+    holds only expanded nodes (<= max_expansions). Arrays start small and double as needed.
 
     Returns (goal successor as (expanded parent, row), or (-1, -1); the expanded nodes' parent
     [n] and row [n]; the goal's g and distance; (closest distance, its depth, parent, row);
-    expansions; generated; budget spent; the pool). Node 0 is the start."""
+    expansions; generated; budget spent). Node 0 is the start."""
     M = eff.shape[0]
     per_cell = 1.0 / grid  # multiplications: the cells are this kernel's own
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
@@ -179,16 +207,13 @@ def astar_table(
     depth = np.empty(n_max, np.int64)
     parent = np.empty(n_max, np.int64)
     row = np.empty(n_max, np.int64)
-    # the open successors of expanded node e: f (pf) and transitions row (pm) in
-    # pool[start[e] : start[e] + count[e]]; the _HEAD of lowest f, ascending, in head_f[e] and
-    # head_j[e] (their pool indices; inf in pf once taken), head_n[e] of them, the next at
-    # head_at[e]; rest[e] still in the pool
-    start, count = np.empty(n_max, np.int64), np.empty(n_max, np.int64)
+    # the open successors of expanded node e: the _HEAD of lowest (f, row), ascending, in
+    # head_f[e] and head_j[e] (their rows), head_n[e] of them, the next at head_at[e]; rest[e]
+    # kept successors not yet in a head
     head_f, head_j = np.empty((n_max, _HEAD)), np.empty((n_max, _HEAD), np.int64)
     head_n, head_at = np.empty(n_max, np.int64), np.empty(n_max, np.int64)
     rest = np.empty(n_max, np.int64)
-    used = 0
-    hf, hb = np.empty(n_max), np.empty(n_max, np.int64)  # open list: one entry per row of F
+    hf, hb = np.empty(n_max), np.empty(n_max, np.int64)  # open list: one entry per expansion
     buckets = 2 * n_max  # load factor <= 1/2 (n_max is a power of two or the whole budget)
     while buckets & (buckets - 1):
         buckets += buckets & -buckets
@@ -199,7 +224,6 @@ def astar_table(
 
     d0 = np.sqrt(np.sum((p0 - goal) ** 2))
     best_dist, best_depth, best_parent, best_row = d0, 0, -1, -1
-    best_r2 = d0 * d0 * (1 + 1e-9)  # squared distances above it cannot be closer
     expansions, generated = 0, 0
     found_parent, found_row, found_g, found_dist = -1, -1, 0.0, 0.0
     size = 0
@@ -210,23 +234,15 @@ def astar_table(
 
     while expand:
         # expand (px, py, pz) at depth d, cost gi, reached from expanded node i by row m_in
-        if expansions == n_max or used + M > pf.shape[0]:  # grow, rarely, outside the loops
-            if expansions == n_max:
-                n_max *= 2
-                pos, g, depth, parent = (
-                    _grown(pos, n_max),
-                    _grown(g, n_max),
-                    _grown(depth, n_max),
-                    _grown(parent, n_max),
-                )
-                row, start, count = _grown(row, n_max), _grown(start, n_max), _grown(count, n_max)
-                head_f, head_j = _grown(head_f, n_max), _grown(head_j, n_max)
-                head_n, head_at = _grown(head_n, n_max), _grown(head_at, n_max)
-                rest, hf, hb = _grown(rest, n_max), _grown(hf, n_max), _grown(hb, n_max)
-                closed = _grown(closed, n_max)
-                keys, vals = _rehashed(keys, vals, 2 * n_max)
-            if used + M > pf.shape[0]:
-                pf, pm = _grown(pf, 2 * (used + M)), _grown(pm, 2 * (used + M))
+        if expansions == n_max:  # grow, rarely, outside the loops
+            n_max *= 2
+            pos, g, depth = _grown(pos, n_max), _grown(g, n_max), _grown(depth, n_max)
+            parent, row = _grown(parent, n_max), _grown(row, n_max)
+            head_f, head_j = _grown(head_f, n_max), _grown(head_j, n_max)
+            head_n, head_at = _grown(head_n, n_max), _grown(head_at, n_max)
+            rest, hf, hb = _grown(rest, n_max), _grown(hf, n_max), _grown(hb, n_max)
+            closed = _grown(closed, n_max)
+            keys, vals = _rehashed(keys, vals, 2 * n_max)
         k0, k1 = np.int64(np.rint(px * per_cell)), np.int64(np.rint(py * per_cell))
         k2 = np.int64(np.rint(pz * per_cell))
         b = _find(keys, vals, k0, k1, k2)
@@ -243,58 +259,28 @@ def astar_table(
         pos[e, 0], pos[e, 1], pos[e, 2] = px, py, pz
         g[e], depth[e], parent[e], row[e] = gi, d, i, m_in
         expansions += 1
-        left = d_max - d - 1
-        # pass 1 (vectorised by LLVM): each successor's squared distance to the goal r2 (inf out
-        # of the bounds) and f (inf too where n(p) exceeds the steps left)
-        can = left > 0 and max_step > 0
-        per_step = 1.0 / max_step if max_step > 0 else 1.0
-        if K > 0:  # the gauge bound of each successor, max(0, max_k at_k - fac_k · e_m)
-            hg[:] = 0.0
-            gx, gy, gz = goal[0] - px, goal[1] - py, goal[2] - pz
-            for k in range(K):
-                at = fac[k, 0] * gx + fac[k, 1] * gy + fac[k, 2] * gz - fac_eps[k]
-                for m in range(M):
-                    hg[m] = max(hg[m], at - ae[k, m])
-        for m in range(M):
-            x, y, z = px + ex[m], py + ey[m], pz + ez[m]
-            inside = (x >= low[0]) & (x <= high[0]) & (y >= low[1]) & (y <= high[1])
-            inside &= (z >= low[2]) & (z <= high[2])
-            dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
-            q = dx * dx + dy * dy + dz * dz
-            gap = max(0.0, np.sqrt(q) - eps)
-            ratio = gap * per_step - slack
-            keep = inside & ((gap <= 0) | (can & (ratio <= left)))
-            need = max(1.0, np.ceil(ratio)) if gap > 0 else 0.0
-            h = max(gap + action_cost * need, hg[m])
-            r2[m] = q if inside else np.inf
-            fa[m] = (gi + cost[m]) + h + tie * h if keep else np.inf
-        # pass 2: the closest end, and the kept successors into the pool, the _HEAD of lowest f
-        # sorted into the expansion's head (ties: the lower row first)
-        kept, k = 0, 0
+        generated += _successor_f(
+            fa, r2, hg, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac, fac_eps, ae,
+            eps, action_cost, d_max, max_step, slack, tie,
+        )  # fmt: skip
+        # the _HEAD successors of lowest (f, row) into the expansion's head, and the closest
+        kept, k, q_min = 0, 0, np.inf
         hfe, hje = head_f[e], head_j[e]
         for m in range(M):
-            q = r2[m]
-            if q == np.inf:
-                continue
-            generated += 1
-            if q <= best_r2:
-                dm = np.sqrt(q)
-                if dm < best_dist or (dm == best_dist and d + 1 < best_depth):
-                    best_dist, best_depth, best_parent, best_row = dm, d + 1, e, m
-                    best_r2 = q
+            if r2[m] < q_min:
+                q_min = r2[m]
             v = fa[m]
-            if v == np.inf:
-                continue
-            j = used + kept
-            pf[j], pm[j] = v, m
-            kept += 1
-            k = _insert(hfe, hje, k, v, j)
+            if v != np.inf:
+                kept += 1
+                k = _insert(hfe, hje, k, v, m)
+        dm = np.sqrt(q_min)
+        if dm < best_dist or (dm == best_dist and d + 1 < best_depth):  # the closest end: the
+            for m in range(M):  # first successor at that distance, as np.argmin takes it
+                if np.sqrt(r2[m]) == dm:
+                    best_dist, best_depth, best_parent, best_row = dm, d + 1, e, m
+                    break
         if kept > 0:
-            for t in range(k):
-                pf[hje[t]] = np.inf  # taken into the head
-            start[e], count[e] = used, kept
             head_n[e], head_at[e], rest[e] = k, 0, kept - k
-            used += kept
             _push(hf, hb, size, hfe[0], e)
             size += 1
         # pop the open successor of lowest f: the first minimum of the first row on the heap
@@ -303,15 +289,26 @@ def astar_table(
             e = _pop(hf, hb, size)
             size -= 1
             t = head_at[e]
-            m = pm[head_j[e, t]]
+            m = head_j[e, t]
             head_at[e] = t + 1
+            x, y, z = pos[e, 0] + ex[m], pos[e, 1] + ey[m], pos[e, 2] + ez[m]
             if t + 1 == head_n[e] and rest[e] > 0:  # the head is used up: the next _HEAD
-                k = _select(pf, start[e], start[e] + count[e], head_f[e], head_j[e])
+                last_f, last_m = head_f[e, t], m
+                _successor_f(
+                    fa, r2, hg, pos[e, 0], pos[e, 1], pos[e, 2], g[e], depth[e], ex, ey, ez,
+                    cost, low, high, goal, fac, fac_eps, ae, eps, action_cost, d_max, max_step,
+                    slack, tie,
+                )  # fmt: skip
+                k = 0
+                hfe, hje = head_f[e], head_j[e]
+                for j in range(M):
+                    v = fa[j]
+                    if v != np.inf and (v > last_f or (v == last_f and j > last_m)):
+                        k = _insert(hfe, hje, k, v, j)
                 head_n[e], head_at[e], rest[e] = k, 0, rest[e] - k
             if head_at[e] < head_n[e]:  # the expansion's next successor takes its place
                 _push(hf, hb, size, head_f[e, head_at[e]], e)
                 size += 1
-            x, y, z = pos[e, 0] + ex[m], pos[e, 1] + ey[m], pos[e, 2] + ez[m]
             dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
             dm = np.sqrt(dx * dx + dy * dy + dz * dz)
             gm, dd = g[e] + cost[m], depth[e] + 1
@@ -333,5 +330,5 @@ def astar_table(
     return (
         (found_parent, found_row), parent[:expansions], row[:expansions], found_g, found_dist,
         (best_dist, best_depth, best_parent, best_row),
-        expansions, generated, budget_spent, (pf, pm),
+        expansions, generated, budget_spent,
     )  # fmt: skip

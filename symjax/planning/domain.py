@@ -104,10 +104,15 @@ class Transitions:
         a.flags.writeable = False
         return a
 
-    @property
+    @functools.cached_property
     def max_step(self) -> float:
         """Longest single move (m): bounds how far the object can get in k steps."""
         return float(np.linalg.norm(self.effects, axis=1).max())
+
+    @functools.cached_property
+    def facet_norms(self) -> np.ndarray:
+        """|a| [F] of the facets."""
+        return np.sqrt((self.facets * self.facets).sum(axis=1))
 
 
 def check_library(library: Any) -> np.ndarray:
@@ -234,9 +239,13 @@ def search_facets(
     a = tr.facets
     if len(a) == 0 or params.gauge_facets == 0:
         return np.zeros((0, 3)), np.zeros(0)
-    a_eps = params.epsilon * np.sqrt((a * a).sum(axis=1))
-    top = np.argsort(-(a @ (goal - p0) - a_eps), kind="stable")[: params.gauge_facets]
-    return np.ascontiguousarray(a[top]), np.ascontiguousarray(a_eps[top])
+    a_eps = params.epsilon * tr.facet_norms
+    if len(a) <= params.gauge_facets:
+        return a, a_eps
+    d = goal - p0
+    score = a[:, 0] * d[0] + a[:, 1] * d[1] + a[:, 2] * d[2] - a_eps
+    top = np.argpartition(-score, params.gauge_facets)[: params.gauge_facets]
+    return np.ascontiguousarray(a[top]), a_eps[top]
 
 
 def _cheapest_per_effect_cell(effects: np.ndarray, cost: np.ndarray, cell: float) -> np.ndarray:
