@@ -328,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--sweep-only", action="store_true", help="skip timing the preset's dataset")
     b.add_argument("--agent", default=None, help="plan: dir with library.npz (default: trained)")
     b.add_argument("--data", default=None, help="plan: dataset to train a missing agent on")
-    b.add_argument("--naive-tests", type=int, default=10, help="plan: tests for the naive A*")
+    b.add_argument("--naive-tests", type=int, default=30, help="plan: tests for the naive A*")
     b.add_argument("--results", default=None, help="all: a results.json whose timing_s to add")
     b.set_defaults(func=cmd_bench)
     return p

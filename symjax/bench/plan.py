@@ -124,7 +124,7 @@ def plan_cases(cfg: Config, z_o_of: dict[str, list[int]]) -> list[tuple]:
 
 
 def time_planners(
-    cfg: Config, library: EffectLibrary, cases: list[tuple], decoder=None, naive_tests: int = 10
+    cfg: Config, library: EffectLibrary, cases: list[tuple], decoder=None, naive_tests: int = 30
 ) -> dict:
     """Library A* (`execute.safe_plan`, as execution plans: the compiled search) on every case,
     and the numpy search on the same cases (the engines' agreement); the decoder-in-the-loop A*
@@ -169,13 +169,13 @@ def time_planners(
     pick = np.unique(
         np.linspace(0, len(cases) - 1, min(naive_tests, len(cases))).round().astype(int)
     )
-    # the library plans of these tests first, three times each (their median), then the naive
-    # ones: a library plan timed right after a naive one pays for the decoder's threads, which
-    # XLA keeps spinning for a while after each call
+    # the library plans of these tests first, five times each (their median: a plan of 0.4 ms
+    # feels the machine's jitter), then the naive ones: a library plan timed right after a naive
+    # one pays for the decoder's threads, which XLA keeps spinning for a while after each call
     lib, lib_np, refs = [], [], []
     for i in pick:
         _, _, z_o, start, goal = cases[i]
-        lib.append(np.median([_timed(library_plan, z_o, start, goal)[1:] for _ in range(3)], 0))
+        lib.append(np.median([_timed(library_plan, z_o, start, goal)[1:] for _ in range(5)], 0))
         runs = [_timed(numpy_plan, z_o, start, goal) for _ in range(3)]
         lib_np.append(np.median([r[1:] for r in runs], axis=0))
         refs.append(runs[0][0])
@@ -208,6 +208,9 @@ def time_planners(
         "speedup": float(n_wall / l_wall),
         "speedup_cpu": float(n_cpu / l_cpu),
         "speedup_same_search": float(n_wall / np_wall),
+        "speedup_of_means": float(np.mean(naive, axis=0)[0] / np.mean(lib, axis=0)[0]),
+        "naive_ms_per_test": [float(t[0]) for t in naive],
+        "library_ms_per_test": [float(t[0]) for t in lib],
     }
     return out
 
@@ -232,7 +235,7 @@ def bench_plan(
     cfg: Config,
     agent: str | Path | None = None,
     data: str | Path | None = None,
-    naive_tests: int = 10,
+    naive_tests: int = 30,
     progress: bool = False,
 ) -> dict:
     """Planner latency on the agent's library over the tests of `cfg` (its task objects,

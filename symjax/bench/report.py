@@ -103,11 +103,12 @@ def _plan_md(res: dict) -> list[str]:
             "",
             f"Decoder-in-the-loop A* (one jitted decoder call per expanded node) on "
             f"{p['naive_plans']} of these tests, against the library on the same tests (median "
-            "of 3 plans each, timed just before): "
+            "of 5 plans each, timed just before): "
             f"median {p['naive_median_ms']:.1f} ms (CPU {p['naive_cpu_median_ms']:.1f} ms) against "
             f"{p['library_median_ms_same_tests']:.1f} ms (CPU "
             f"{p['library_cpu_median_ms_same_tests']:.1f} ms): the library is "
-            f"**{p['speedup']:.1f}x** faster per plan ({p['speedup_cpu']:.1f}x in CPU time); "
+            f"**{p['speedup']:.1f}x** faster per plan ({p['speedup_cpu']:.1f}x in CPU time; "
+            f"{p.get('speedup_of_means', float('nan')):.1f}x in mean time per plan); "
             f"{p['naive_same_plans']}/{p['naive_plans']} plans with the same steps as the "
             "library on the same (numpy) search; "
             f"{p['naive_decoder_calls_median']:.0f} decoder calls per plan (median).",
@@ -163,7 +164,7 @@ def run_bench(
     dataset: bool = True,
     agent: str | Path | None = None,
     data: str | Path | None = None,
-    naive_tests: int = 10,
+    naive_tests: int = 30,
     results: str | Path | None = None,
     progress: bool = False,
 ) -> dict:
