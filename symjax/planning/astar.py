@@ -167,8 +167,7 @@ def search(
     node_m: list[int] = []
     fac, fac_eps = search_facets(tr, p0, goal, params)
     h0 = float(_heuristic(np.array([d0]), eps, action_cost, max_step)[0][0])
-    at0 = _gauge_at(fac, fac_eps, goal, p0[:, None])
-    h0 = max(h0, float(_gauge(at0, np.zeros_like(at0))[0]))
+    h0 = max(h0, float(_gauge_at(fac, fac_eps, goal, p0[:, None]).max(initial=0.0)))
     root = _Batch(
         np.array([-1]),
         np.array([0]),
@@ -449,9 +448,7 @@ def _gauge_at(fac: np.ndarray, fac_eps: np.ndarray, goal: np.ndarray, pos: np.nd
 def _gauge(at_parent: np.ndarray, moved: np.ndarray) -> np.ndarray:
     """The gauge bound [n] of successors p + e from their parents' `_gauge_at` [K, n] and
     a_k · e [K, n]: max(0, max_k a_k · (goal - p) - epsilon |a_k| - a_k · e)."""
-    if len(at_parent) == 0:
-        return np.zeros(at_parent.shape[1])
-    return np.maximum(0.0, (at_parent - moved).max(axis=0))
+    return (at_parent - moved).max(axis=0, initial=0.0)
 
 
 def _cheapest_per_cell_depth(

@@ -129,9 +129,9 @@ def _successor_f(
     per_step = 1.0 / max_step if max_step > 0 else 1.0
     if K > 0:  # the gauge bound of each successor, max(0, max_k at_k - fac_k · e_m)
         hg[:] = 0.0
-        gx, gy, gz = goal[0] - px, goal[1] - py, goal[2] - pz
+        tx, ty, tz = goal[0] - px, goal[1] - py, goal[2] - pz  # to the goal
         for k in range(K):
-            at = fac[k, 0] * gx + fac[k, 1] * gy + fac[k, 2] * gz - fac_eps[k]
+            at = fac[k, 0] * tx + fac[k, 1] * ty + fac[k, 2] * tz - fac_eps[k]
             for m in range(M):
                 hg[m] = max(hg[m], at - ae[k, m])
     n_in = 0

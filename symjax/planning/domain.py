@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 from typing import Any
 
 import numpy as np
@@ -217,8 +218,8 @@ def gauge_facets(effects: np.ndarray, cost: np.ndarray) -> np.ndarray:
         except QhullError:
             pass
     if len(a) == 0 and len(pts):
-        d = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T
-        d = d[np.any(d != 0, axis=1)] / np.linalg.norm(d[np.any(d != 0, axis=1)], axis=1)[:, None]
+        d = np.array([v for v in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(v)])
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
         reach = (d @ pts.T).max(axis=1)  # how far along d the points go
         a = d[reach > 1e-12] / reach[reach > 1e-12, None]
     if len(a):
