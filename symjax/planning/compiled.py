@@ -156,6 +156,23 @@ def _successor_f(
     return n_in
 
 
+@_inline
+def _head(fa, r2, hf_, hi_, last_f: float, last_m: int):
+    """The up to _HEAD successors of lowest (f, row) after (last_f, last_m) among the finite
+    fa [M] into hf_, hi_ (ascending). Returns (how many, how many finite fa there are, the
+    smallest r2 [M])."""
+    k, kept, q_min = 0, 0, np.inf
+    for m in range(fa.shape[0]):
+        if r2[m] < q_min:
+            q_min = r2[m]
+        v = fa[m]
+        if v != np.inf:
+            kept += 1
+            if v > last_f or (v == last_f and m > last_m):
+                k = _insert(hf_, hi_, k, v, m)
+    return k, kept, q_min
+
+
 @nb.njit(cache=True)
 def astar_table(
     eff: np.ndarray,
@@ -264,15 +281,8 @@ def astar_table(
             eps, action_cost, d_max, max_step, slack, tie,
         )  # fmt: skip
         # the _HEAD successors of lowest (f, row) into the expansion's head, and the closest
-        kept, k, q_min = 0, 0, np.inf
-        hfe, hje = head_f[e], head_j[e]
-        for m in range(M):
-            if r2[m] < q_min:
-                q_min = r2[m]
-            v = fa[m]
-            if v != np.inf:
-                kept += 1
-                k = _insert(hfe, hje, k, v, m)
+        hfe = head_f[e]
+        k, kept, q_min = _head(fa, r2, hfe, head_j[e], -np.inf, -1)
         dm = np.sqrt(q_min)
         if dm < best_dist or (dm == best_dist and d + 1 < best_depth):  # the closest end: the
             for m in range(M):  # first successor at that distance, as np.argmin takes it
@@ -299,12 +309,7 @@ def astar_table(
                     cost, low, high, goal, fac, fac_eps, ae, eps, action_cost, d_max, max_step,
                     slack, tie,
                 )  # fmt: skip
-                k = 0
-                hfe, hje = head_f[e], head_j[e]
-                for j in range(M):
-                    v = fa[j]
-                    if v != np.inf and (v > last_f or (v == last_f and j > last_m)):
-                        k = _insert(hfe, hje, k, v, j)
+                k = _head(fa, r2, head_f[e], head_j[e], last_f, last_m)[0]
                 head_n[e], head_at[e], rest[e] = k, 0, rest[e] - k
             if head_at[e] < head_n[e]:  # the expansion's next successor takes its place
                 _push(hf, hb, size, head_f[e, head_at[e]], e)
