@@ -87,11 +87,13 @@ def test_default_grid_never_beats_brute_force():
 
 
 def test_grouped_expansion_keeps_the_cost(monkeypatch, engine):
-    """Expanding 16 nodes per pass (numpy) finds plans as cheap as one node at a time (numpy, and
-    the compiled kernel, which also drops dominated nodes as they are generated): on libraries of
-    straight moves with many near-equal partial executions, and on random ones with 1-2 cm cells
-    where a successor inside the goal ball shares its cell with a cheaper one outside it (which
-    must not replace it)."""
+    """Expanding 16 nodes per pass (numpy), one node at a time (numpy) and the compiled kernel
+    reach the same goals at the brute-force cost where cells are fine (libraries of straight
+    moves with many near-equal partial executions, 2 mm cells), and on random libraries with
+    1-2 cm cells, where a successor inside the goal ball shares its cell with a cheaper one
+    outside it (which must not replace it), they never beat brute force and lose at most a cell
+    diagonal to it: points of a cell count as one, and a node is skipped when its cell and depth
+    were expanded at no larger f (`astar.plan`), which can cost up to the grid."""
     from symjax.planning import astar
 
     if engine == "compiled":
@@ -121,12 +123,19 @@ def test_grouped_expansion_keeps_the_cost(monkeypatch, engine):
     single = run()
     monkeypatch.setattr(astar, "COMPILED", True)  # one node at a time, dropped when generated
     compiled = run()
-    for a, b, c in zip(grouped, single, compiled, strict=True):
-        assert a.reached == b.reached == c.reached
-        if a.reached:
-            assert a.cost == pytest.approx(b.cost, abs=1e-9)
-            assert c.cost == pytest.approx(b.cost, abs=1e-9)
+    exact = 0
+    for (lib, g, p), *res in zip(cases, grouped, single, compiled, strict=True):
+        ref = brute_force(lib, np.ones(len(lib), bool), START, g, p)
+        assert [r.reached for r in res] == [ref.reached] * 3
+        if ref.reached:
+            costs = np.array([r.cost for r in res])
+            assert np.all(costs >= ref.cost - 1e-9)
+            if p.grid < 0.01:
+                np.testing.assert_allclose(costs, ref.cost, atol=1e-9)
+            assert np.all(costs <= ref.cost + np.sqrt(3) * p.grid)
+            exact += bool(np.all(np.abs(costs - ref.cost) <= 1e-9))
     assert sum(a.reached for a in grouped) >= 60
+    assert exact >= 0.95 * sum(a.reached for a in grouped)
 
 
 def test_transitions_merge_moves_within_half_a_cell():

@@ -105,12 +105,17 @@ def plan(
     never decreases and the first goal popped is optimal. A successor whose n exceeds the steps
     left under d_max is dropped.
 
-    Closed set: position cell round(p / grid) -> smallest depth it was expanded at. A popped node
-    is skipped when its cell was expanded at a depth <= its own: with a consistent heuristic the
-    earlier node had no larger g (same cell, same h, popped first) and at least as many steps
-    left, so it dominates. The cell alone would not do under the depth bound: a cell reached first
-    cheaply but deep must be expanded again when reached later at a shallower depth. Points that
-    share a cell count as one position, so the plan is optimal up to the grid.
+    Closed set: position cell round(p / grid) -> the depths, g and f it was expanded at. A popped
+    node is skipped when its cell was expanded at a depth <= its own with no larger g or no
+    larger f. Were the cell's points one position, the earlier node would have had no larger g
+    (same h, popped first, at no larger f) and at least as many steps left, so it dominates. The
+    cell alone would not do under the depth bound: a cell reached first cheaply but deep must be
+    expanded again when reached later at a shallower depth. Points that share a cell count as one
+    position, so the plan is optimal up to the grid: within a cell h varies, and a node of lower
+    g but higher h than the one expanded there is not expanded again (on the 1,000 paper tests
+    that skips a quarter of the expansions and costs 0.02 mm on average, 2.6 mm at most). The g
+    test matters where nodes are expanded in groups (below): a group's later node may close its
+    cell before a cheaper node of lower f is generated there, which is then expanded too.
 
     Nodes at depth d_max are goal-tested, never expanded. The search stops after max_expansions
     expansions. If no plan reaches the goal, the result (reached=False, the reason in `message`)
@@ -140,10 +145,10 @@ def search(
     nodes are popped in (f, h) order and expanded `_GROUP` at a time, in one numpy pass: popping
     stops early at a goal, which is returned only once it is the lowest-f open node with no
     popped node pending. A node popped in a group may close its cell before a cheaper node of the
-    same cell and depth is generated; that cheaper node is then expanded too (the closed set keeps
-    (depth, g) of every expansion of a cell and skips only dominated nodes). Where a cell holds
-    one point (a fine grid) grouping changes the work, not the plan's cost; with coarser cells
-    both orders are optimal up to the grid, and on the tests (1-2 cm cells) they agree."""
+    same cell and depth and lower f is generated; that node is then expanded too, as it would
+    have been one node at a time (the closed set's g test). Where a cell holds one point (a fine
+    grid) grouping changes the work, not the plan's cost; with coarser cells both orders are
+    optimal up to the grid, and on the paper tests they agree on the cost of 95 %."""
     d0 = float(np.linalg.norm(p0 - goal))
     if d0 <= params.epsilon:
         msg = "start already within epsilon of the goal: empty plan"
@@ -181,7 +186,7 @@ def search(
     batches = [root]
     heap: list[tuple[float, int, int, int]] = [(h0 + _TIE * h0, 0, 0, 0)]
     tie = itertools.count(1)
-    closed: dict = {}  # cell -> [(depth, g)] of its expansions
+    closed: dict = {}  # cell -> [(depth, g, f)] of its expansions
     best = (d0, 0, -1, -1)  # closest generated node: distance, depth, parent node, row
     expansions, generated, budget_spent = 0, 0, False
 
@@ -205,14 +210,16 @@ def search(
             d = int(batch.depth[i])
             if d >= d_max:
                 continue
-            cell, g_i = grid.key(batch.cells, i), float(batch.g[i])
+            cell, g_i, f_i = grid.key(batch.cells, i), float(batch.g[i]), float(batch.f[i])
             done = closed.get(cell)
-            if done is not None and any(dd <= d and gg <= g_i for dd, gg in done):
+            if done is not None and any(
+                dd <= d and (gg <= g_i or ff <= f_i) for dd, gg, ff in done
+            ):
                 continue
             if expansions >= params.max_expansions:
                 budget_spent = True
                 break
-            closed.setdefault(cell, []).append((d, g_i))
+            closed.setdefault(cell, []).append((d, g_i, f_i))
             node_parent.append(int(batch.parent[i]))
             node_m.append(int(batch.m[i]))
             expansions += 1

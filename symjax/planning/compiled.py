@@ -195,7 +195,8 @@ def astar_table(
     """A* from p0 [3] to goal [3] over successors p + eff[m] (cost[m]), as `astar.search`
     documents it: heuristic (the distance bound, and the gauge of facets fac [K, 3] with
     fac_eps [K] = epsilon |fac_k|, `domain.search_facets`), pruning to the steps left, goal test
-    when popped, closed set of (cell, depth, g) checked when popped; expanded one node at a time.
+    when popped, closed set of (cell, depth, g, f) checked when popped; expanded one node at a
+    time.
 
     Successors are not made into nodes when generated (partial expansion): an expansion keeps
     only the _HEAD successors of lowest (f, row), sorted, and counts the others; the open list
@@ -236,7 +237,8 @@ def astar_table(
         buckets += buckets & -buckets
     keys = np.empty((buckets, 3), np.int64)
     vals = np.full(buckets, _EMPTY, np.int64)  # bucket -> row of closed
-    closed = np.empty((n_max, d_max + 1))  # prefix-min over depth of expanded g, per cell
+    # per cell, prefix-mins over depth of the g and of the f its expansions had
+    closed, closed_f = np.empty((n_max, d_max + 1)), np.empty((n_max, d_max + 1))
     n_cells = 0
 
     d0 = np.sqrt(np.sum((p0 - goal) ** 2))
@@ -245,12 +247,13 @@ def astar_table(
     found_parent, found_row, found_g, found_dist = -1, -1, 0.0, 0.0
     size = 0
     # A* pops the start first: expanded unless d_max = 0 or the budget is nil
-    i, px, py, pz, gi, d, m_in = -1, p0[0], p0[1], p0[2], 0.0, 0, -1
+    # (its f: -inf; g = 0 already closes its cell at every depth)
+    i, px, py, pz, gi, fi, d, m_in = -1, p0[0], p0[1], p0[2], 0.0, -np.inf, 0, -1
     expand = d_max > 0 and max_expansions > 0
     budget_spent = d_max > 0 and max_expansions <= 0
 
     while expand:
-        # expand (px, py, pz) at depth d, cost gi, reached from expanded node i by row m_in
+        # expand (px, py, pz) at depth d, cost gi, f fi, reached from expanded node i by row m_in
         if expansions == n_max:  # grow, rarely, outside the loops
             n_max *= 2
             pos, g, depth = _grown(pos, n_max), _grown(g, n_max), _grown(depth, n_max)
@@ -258,7 +261,7 @@ def astar_table(
             head_f, head_j = _grown(head_f, n_max), _grown(head_j, n_max)
             head_n, head_at = _grown(head_n, n_max), _grown(head_at, n_max)
             rest, hf, hb = _grown(rest, n_max), _grown(hf, n_max), _grown(hb, n_max)
-            closed = _grown(closed, n_max)
+            closed, closed_f = _grown(closed, n_max), _grown(closed_f, n_max)
             keys, vals = _rehashed(keys, vals, 2 * n_max)
         k0, k1 = np.int64(np.rint(px * per_cell)), np.int64(np.rint(py * per_cell))
         k2 = np.int64(np.rint(pz * per_cell))
@@ -266,12 +269,11 @@ def astar_table(
         if vals[b] == _EMPTY:
             keys[b, 0], keys[b, 1], keys[b, 2], vals[b] = k0, k1, k2, n_cells
             for k in range(d_max + 1):
-                closed[n_cells, k] = np.inf
+                closed[n_cells, k], closed_f[n_cells, k] = np.inf, np.inf
             n_cells += 1
         c = vals[b]
         for k in range(d, d_max + 1):
-            if gi < closed[c, k]:
-                closed[c, k] = gi
+            closed[c, k], closed_f[c, k] = min(closed[c, k], gi), min(closed_f[c, k], fi)
         e = expansions
         pos[e, 0], pos[e, 1], pos[e, 2] = px, py, pz
         g[e], depth[e], parent[e], row[e] = gi, d, i, m_in
@@ -299,7 +301,7 @@ def astar_table(
             e = _pop(hf, hb, size)
             size -= 1
             t = head_at[e]
-            m = head_j[e, t]
+            m, fm = head_j[e, t], head_f[e, t]
             head_at[e] = t + 1
             x, y, z = pos[e, 0] + ex[m], pos[e, 1] + ey[m], pos[e, 2] + ez[m]
             if t + 1 == head_n[e] and rest[e] > 0:  # the head is used up: the next _HEAD
@@ -324,12 +326,12 @@ def astar_table(
                 continue
             k0, k1 = np.int64(np.rint(x * per_cell)), np.int64(np.rint(y * per_cell))
             b = _find(keys, vals, k0, k1, np.int64(np.rint(z * per_cell)))
-            if vals[b] != _EMPTY and closed[vals[b], dd] <= gm:
+            if vals[b] != _EMPTY and (closed[vals[b], dd] <= gm or closed_f[vals[b], dd] <= fm):
                 continue
             if expansions >= max_expansions:
                 budget_spent = True
                 break
-            i, px, py, pz, gi, d, m_in = e, x, y, z, gm, dd, m
+            i, px, py, pz, gi, fi, d, m_in = e, x, y, z, gm, fm, dd, m
             expand = True
             break
     return (
