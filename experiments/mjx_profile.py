@@ -19,6 +19,8 @@ from pathlib import Path
 
 import mujoco
 
+from symjax.sim.backends import WARP_GRAPHS
+
 
 def _newton(iters: int):
     def f(m):
@@ -83,6 +85,7 @@ def measure(
     preset: str = "paper",
     reference=None,
     impl: str = "jax",
+    warp_graph: str | None = None,
 ) -> tuple[dict, object]:
     """One variant's row, and its final object positions [batch, 3]; with `reference` (those of
     the settings as collected, same batch) the row says how far the variant's objects end up."""
@@ -98,7 +101,7 @@ def measure(
         modify(scene.m)
     plan = plan_interactions(scene, cfg.sim, row_seeds(cfg.collect.seed, 0, 0, batch))
     qpos, ctrl = plan["qpos0"], plan["ctrl"][:, :points]
-    engine = MjxEngine(scene, cfg.sim.n_sub, impl=impl)
+    engine = MjxEngine(scene, cfg.sim.n_sub, impl=impl, warp_graph=warp_graph)
     t0 = time.perf_counter()
     engine.run(qpos, ctrl)
     first = time.perf_counter() - t0
@@ -136,24 +139,32 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--points", type=int, default=10, help="control points per interaction")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--impl", default="jax", choices=["jax", "warp"], help="MJX implementation")
+    ap.add_argument(
+        "--warp-graph",
+        nargs="+",
+        default=[None],
+        choices=list(WARP_GRAPHS),
+        help="warp: CUDA graph modes to compare, each on the batch sweep (default: MJX's own)",
+    )
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     device = str(jax.devices()[0].device_kind)
     base = list(VARIANTS)[0]
-    runs = [(base, b) for b in a.batch] + [(n, a.batch[0]) for n in a.variants if n != base]
+    runs = [(base, b, gm) for gm in a.warp_graph for b in a.batch]
+    runs += [(n, a.batch[0], a.warp_graph[0]) for n in a.variants if n != base]
     finals = {}
-    for name, b in runs:  # the batch sweep as collected first, then the variants at batch[0]
+    for name, b, gm in runs:  # the batch sweep as collected first, then the variants at batch[0]
         row, final = measure(
-            name, VARIANTS[name], b, a.points, reference=finals.get(b), impl=a.impl
+            name, VARIANTS[name], b, a.points, reference=finals.get(b), impl=a.impl, warp_graph=gm
         )
-        row |= {"device": device, "points": a.points, "impl": a.impl}
-        if name == base:
+        row |= {"device": device, "points": a.points, "impl": a.impl, "warp_graph": gm}
+        if name == base and b not in finals:
             finals[b] = final
         with out.open("a") as f:
             f.write(json.dumps(row) + "\n")
         print(
-            f"{name:<48} B={b:<6} {row['steps_per_s']:>12,.0f} steps/s  "
+            f"{name:<48} B={b:<6} graph {gm} {row['steps_per_s']:>12,.0f} steps/s  "
             f"compile {row['compile_s']:.1f} s  shift {row.get('object_shift_mean_m', 0):.4f} m",
             flush=True,
         )

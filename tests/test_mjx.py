@@ -92,3 +92,10 @@ def test_warp_overflow_bits_refuse_the_batch_and_iteration_limits_do_not():
         _check_overflow(np.array([0, (1 << 4) | (1 << 9), 1 << 10], np.int32))
     with pytest.raises(BackendError, match=r"constraint rows.*contacts \(naconmax\).* 2 of 2"):
         _check_overflow(np.array([1, 1 << 3], np.int32))
+
+
+def test_unknown_warp_graph_mode_is_refused_by_name():
+    from symjax.sim.backends import BackendError, MjxEngine
+
+    with pytest.raises(BackendError, match=r"unknown Warp graph mode 'GRAPH'.*WARP_STAGED"):
+        MjxEngine(build_scene("cube"), 10, impl="warp", warp_graph="GRAPH")

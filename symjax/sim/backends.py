@@ -229,9 +229,12 @@ def _rollout_fn(model_of, dx0, n_sub: int, flags: bool = False):
     return one
 
 
-# (ids of a group's scenes, n_sub, impl) -> (scenes, rollout): one compile per group and shape
+# (ids of a group's scenes, n_sub, impl, warp graph) -> (scenes, rollout): one compile per group
+# and shape
 _MJX_FNS: dict = {}
 
+
+WARP_GRAPHS = ("WARP", "WARP_STAGED", "WARP_STAGED_EX", "NONE")  # MuJoCo Warp's CUDA graph modes
 
 # MuJoCo Warp's buffer overflows (mujoco_warp OverflowType bits): any of them means a world lost
 # contacts or constraint rows. Its other bits (solver and line-search iteration limits reached)
@@ -273,10 +276,19 @@ class MjxEngine:
     while-loop conditions).
 
     impl "warp" (backend mjx-warp): the same rollout on MuJoCo Warp's kernels (batched worlds
-    under vmap), one scene per group and one device; needs warp-lang.
+    under vmap), one scene per group and one device; needs warp-lang. `warp_graph` names the
+    CUDA graph capture of each step (warp.JaxCallableGraphMode: WARP, MJX's default on a GPU,
+    WARP_STAGED, WARP_STAGED_EX or NONE); None leaves MJX's default.
     """
 
-    def __init__(self, scenes: Scene | Sequence[Scene], n_sub: int, mesh=None, impl: str = "jax"):
+    def __init__(
+        self,
+        scenes: Scene | Sequence[Scene],
+        n_sub: int,
+        mesh=None,
+        impl: str = "jax",
+        warp_graph: str | None = None,
+    ):
         from symjax.sim import stack
 
         self.scenes, self.n_sub, self.mesh, self.impl = _as_scenes(scenes), n_sub, mesh, impl
@@ -285,25 +297,29 @@ class MjxEngine:
             raise BackendError(f"unknown MJX impl {impl!r}: choose jax or warp")
         if impl == "warp" and mesh is not None and mesh.size > 1:
             raise BackendError("backend mjx-warp runs on one device; pass --devices 1")
+        if warp_graph not in (None, *WARP_GRAPHS):
+            raise BackendError(f"unknown Warp graph mode {warp_graph!r}: choose {WARP_GRAPHS}")
         mxs = [self._put(s, "jax") for s in self.scenes]  # the MJX check; warp sizes follow it
         self.groups = stack.groups(mxs) if impl == "jax" else [[i] for i in range(len(mxs))]
         self._fns = []
         for members in self.groups:
-            key = (tuple(id(self.scenes[i]) for i in members), n_sub, impl)
+            key = (tuple(id(self.scenes[i]) for i in members), n_sub, impl, warp_graph)
             if key not in _MJX_FNS:  # the scenes are kept in the value so their ids stay unique
                 if impl == "jax":
                     fn = self._build([mxs[i] for i in members], n_sub)
                 else:
-                    fn = self._build_warp(self.scenes[members[0]], mxs[members[0]], n_sub)
+                    fn = self._build_warp(
+                        self.scenes[members[0]], mxs[members[0]], n_sub, warp_graph
+                    )
                 _MJX_FNS[key] = ([self.scenes[i] for i in members], fn)
             self._fns.append(_MJX_FNS[key][1])
 
     @staticmethod
-    def _put(scene: Scene, impl: str):
+    def _put(scene: Scene, impl: str, graph_mode=None):
         from mujoco import mjx
 
         try:
-            return mjx.put_model(scene.m, impl=impl)
+            return mjx.put_model(scene.m, impl=impl, graph_mode=graph_mode)
         except NotImplementedError as exc:
             raise BackendError(f"MJX cannot simulate object {scene.name!r}: {exc}") from None
 
@@ -319,7 +335,7 @@ class MjxEngine:
         return jax.jit(jax.vmap(_rollout_fn(lambda k: stack.select(model, stacked, k), dx0, n_sub)))
 
     @staticmethod
-    def _build_warp(scene: Scene, mx_jax, n_sub: int):
+    def _build_warp(scene: Scene, mx_jax, n_sub: int, graph: str | None = None):
         """A rollout on MuJoCo Warp. Its contact and constraint buffers are sized up front
         (naconmax counts contacts over all worlds of a batch), so there is one jitted rollout per
         (padded) batch size; each world gets room for as many contacts and constraint rows as
@@ -331,9 +347,11 @@ class MjxEngine:
         import functools
 
         import jax
+        import warp
         from mujoco import mjx
 
-        mx = MjxEngine._put(scene, "warp")
+        mode = None if graph is None else getattr(warp.JaxCallableGraphMode, graph)
+        mx = MjxEngine._put(scene, "warp", mode)
         # no printf from the kernels: the line search ends at ls_iterations as it does in C
         # MuJoCo, and Warp's overflow warning would print once per world and step
         mx = mx.replace(opt=mx.opt.replace(_impl=mx.opt._impl.replace(warn_overflow=0)))
