@@ -77,6 +77,18 @@ VARIANTS = {
 }
 
 
+def _warp_captures() -> int | None:
+    """CUDA graphs MuJoCo Warp's callables hold (WARP graph mode: one per set of buffer
+    addresses seen): steady at a few when replayed, growing with the steps when every step is
+    captured again. None without warp-lang."""
+    try:
+        from mujoco.mjx.warp import ffi
+    except ImportError:
+        return None
+    reg = getattr(ffi, "_JAX_CALLABLE_VARIADIC_TUPLE_REGISTRY", {})
+    return sum(int(getattr(c, "graph_cache_size", 0)) for c in reg.values())
+
+
 def measure(
     name: str,
     modify,
@@ -117,6 +129,8 @@ def measure(
         "seconds": dt,
         "steps_per_s": steps / dt,
         "compile_s": max(first - dt, 0.0),
+        "ms_per_batched_step": 1000 * dt / (points * cfg.sim.n_sub),
+        "warp_captures": _warp_captures(),
         "object_z_mean": float(final[:, 2].mean()),
     }
     if reference is not None:
