@@ -86,7 +86,7 @@ def test_default_grid_never_beats_brute_force():
         assert fast.cost >= ref.cost - 1e-9
 
 
-def test_grouped_expansion_keeps_the_cost(monkeypatch, engine):
+def test_grouped_single_and_compiled_match_brute_force_up_to_the_grid(monkeypatch, engine):
     """Expanding 16 nodes per pass (numpy), one node at a time (numpy) and the compiled kernel
     reach the same goals at the brute-force cost where cells are fine (libraries of straight
     moves with many near-equal partial executions, 2 mm cells), and on random libraries with
