@@ -121,7 +121,7 @@ def test_grouped_single_and_compiled_match_brute_force_up_to_the_grid(monkeypatc
     grouped = run()
     monkeypatch.setattr(astar, "_GROUP", 1)
     single = run()
-    monkeypatch.setattr(astar, "COMPILED", True)  # one node at a time, dropped when generated
+    monkeypatch.setattr(astar, "COMPILED", True)  # closed set checked when popped
     compiled = run()
     exact = 0
     for (lib, g, p), *res in zip(cases, grouped, single, compiled, strict=True):
