@@ -17,10 +17,9 @@ from symjax.config import Config
 def physical_effect_error_cm(cfg: Config, ds, agent, rows: np.ndarray, backend: str) -> float:
     """Run CNMP trajectories for the symbols and start positions of `rows`, on the same initial
     states as the recorded interactions; mean over rows and time of the L1 xyz position gap (cm)."""
-    from symjax.execute import HOME_CTRL
     from symjax.sim.backends import make_engine
     from symjax.sim.recorder import readings
-    from symjax.sim.scene import build_scene
+    from symjax.sim.scene import HOME_CTRL, build_scene
     from symjax.train.evaluate import symbols
 
     zo, za = symbols(agent.trained, ds, rows, agent.seed_index)
@@ -61,6 +60,7 @@ def main(
     from symjax.agent import train_agent
     from symjax.models.bottleneck import int_to_bits
     from symjax.models.cnmp import gammas_from_symbols
+    from symjax.sim.scene import HOME_CTRL
     from symjax.train.cnmp_loop import trajectory_error_rad
     from symjax.train.evaluate import symbols
 
@@ -76,7 +76,7 @@ def main(
     )
     res = {
         "trajectory_error_rad": trajectory_error_rad(
-            agent.controller, ds.arrays["actions"][test], np.asarray(gam)
+            agent.controller, ds.arrays["actions"][test], np.asarray(gam), HOME_CTRL
         ),
         "physical_effect_error_cm": physical_effect_error_cm(cfg, ds, agent, test, backend),
         "rows": int(len(test)),

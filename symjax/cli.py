@@ -227,7 +227,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(sp, out_default):
         sp.add_argument("--preset", default="quick", choices=["debug", "quick", "paper"])
-        sp.add_argument("--out", default=out_default)
+        sp.add_argument(
+            "--out",
+            default=None,
+            help=f"output directory (default: {out_default.format(preset='<preset>')})",
+        )
+        sp.set_defaults(out_template=out_default)
         sp.add_argument("--backend", choices=["auto", "cpu", "mjx", "mjx-warp"], default=None)
         sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -241,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
         )
 
     c = sub.add_parser("collect", help="random exploration -> dataset shards (resumable)")
-    common(c, "data/quick")
+    common(c, "data/{preset}")
     c.add_argument(
         "--objects", nargs="+", help="object names or MJCF paths (default: the five seen)"
     )
@@ -249,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_collect)
 
     t = sub.add_parser("train", help="effect network: variants x seeds, Table I (resumable)")
-    common(t, "runs/quick/train")
+    common(t, "runs/{preset}/train")
     t.add_argument("--data", required=True, help="dataset directory from `symjax collect`")
     t.add_argument(
         "--variant",
@@ -263,13 +268,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_train)
 
     cn = sub.add_parser("cnmp", help="train the CNMP controller and measure it (resumable)")
-    common(cn, "runs/quick/plan")
+    common(cn, "runs/{preset}/plan")
     cn.add_argument("--data", required=True)
     cn.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
     cn.set_defaults(func=cmd_cnmp)
 
     pl = sub.add_parser("plan", help="plan and execute one Task 1 / Task 2 test")
-    common(pl, "runs/quick/plan")
+    common(pl, "runs/{preset}/plan")
     pl.add_argument("--data", required=True)
     pl.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
     pl.add_argument("--task", type=int, choices=[1, 2], default=1)
@@ -278,7 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_plan)
 
     r = sub.add_parser("render", help="videos of planned executions -> out/videos/*.gif")
-    common(r, "runs/quick/plan")
+    common(r, "runs/{preset}/plan")
     r.add_argument("--data", required=True)
     r.add_argument("--task", type=int, choices=[1, 2], default=1)
     r.add_argument("--object", default="cube", help="object name or MJCF path")
@@ -287,7 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_render)
 
     fs = sub.add_parser("fewshot", help="object symbol of a novel object from a few demos")
-    common(fs, "runs/quick/plan")
+    common(fs, "runs/{preset}/plan")
     fs.add_argument("--data", required=True)
     fs.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
     fs.add_argument("--object", required=True, help="object name or MJCF path")
@@ -296,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     fs.set_defaults(func=cmd_fewshot)
 
     bl = sub.add_parser("baseline", help="train a baseline, run Task 1 / 2 with it (resumable)")
-    common(bl, "runs/quick/baseline")
+    common(bl, "runs/{preset}/baseline")
     bl.add_argument("method", choices=["dp"], help="dp: Diffusion Policy (Chi et al. 2023)")
     bl.add_argument("--data", required=True, help="dataset directory from `symjax collect`")
     bl.add_argument(
@@ -311,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser(
         "reproduce", help="every stage end to end (resumable) -> results.json, report.md"
     )
-    common(rp, "results/quick")
+    common(rp, "runs/{preset}")
     rp.add_argument(
         "--stages", nargs="+", default=None, help="run only these stages (default: all, in order)"
     )
@@ -358,13 +363,15 @@ def main(argv: list[str] | None = None) -> int:
     use_compilation_cache()
     parser = build_parser()
     args, overrides = parser.parse_known_args(argv)
+    if args.out is None:
+        args.out = args.out_template.format(preset=args.preset)
     bad = [o for o in overrides if o.startswith("--") and "." not in o.split("=")[0]]
     if bad:
         parser.error(f"unrecognised arguments: {' '.join(bad)}")
     try:
         cfg = resolve_config(args, overrides)
         args.func(args, cfg)
-        if args.command != "bench":
+        if args.command not in ("bench", "reproduce"):  # reproduce writes its resolved config
             _save_config(cfg, Path(args.out), "config.json")
     except _errors() as exc:
         print(f"symjax {args.command}: error: {exc}", file=sys.stderr)

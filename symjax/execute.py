@@ -16,9 +16,7 @@ import numpy as np
 from symjax.config import Config
 from symjax.library import EffectLibrary
 from symjax.planning.astar import PlanParams, PlanResult, plan
-from symjax.sim.scene import GRIPPER_OPEN, Q_HOME, Scene
-
-HOME_CTRL = np.array(Q_HOME + (GRIPPER_OPEN,), np.float32)
+from symjax.sim.scene import HOME_CTRL, Scene
 
 
 @dataclasses.dataclass

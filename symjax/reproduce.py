@@ -38,19 +38,47 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
+# config fields that say how a run is executed, not what it computes
+_EXECUTION_ONLY = ("devices",)
+
+
+def config_differences(old: dict, new: dict, prefix: str = "") -> list[str]:
+    """Dotted paths of the fields where two config dicts differ, e.g. ["plan.runs"]."""
+    out = []
+    for key in sorted(set(old) | set(new)):
+        a, b, path = old.get(key), new.get(key), f"{prefix}{key}"
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += config_differences(a, b, path + ".")
+        elif a != b:
+            out.append(path)
+    return out
+
+
 def _check_config(cfg: Config, out: Path) -> None:
-    """Refuse to resume into a directory made with a different config."""
+    """Refuse to resume into a directory made with a different config (every field but those
+    that only say how it runs); record the resolved config there otherwise."""
     path = out / "config.json"
+    new = cfg.to_dict()
     if path.exists():
         old = json.loads(path.read_text())
-        new = cfg.to_dict()
-        for key in ("collect", "sim", "model", "train"):
-            if old.get(key) != new.get(key):
-                raise StageError(
-                    f"{out} holds a run with a different `{key}` config; use another --out "
-                    "or the same preset and overrides"
-                )
-    _write_json(path, cfg.to_dict())
+        if old.get("collect", {}).get("backend") == "auto":  # written before it was resolved
+            old["collect"]["backend"] = new["collect"]["backend"]
+        diff = [d for d in config_differences(old, new) if d not in _EXECUTION_ONLY]
+        if diff:
+            first = diff[0]
+            a, b = _field(old, first), _field(new, first)
+            more = f" (and {len(diff) - 1} more: {', '.join(diff[1:4])})" if len(diff) > 1 else ""
+            raise StageError(
+                f"{out} holds a run with {first} = {json.dumps(a)}, this call asks for "
+                f"{json.dumps(b)}{more}; use another --out or the run's preset and overrides"
+            )
+    _write_json(path, new)
+
+
+def _field(d: dict, dotted: str):
+    for k in dotted.split("."):
+        d = d.get(k) if isinstance(d, dict) else None
+    return d
 
 
 class Runner:
@@ -80,6 +108,17 @@ class Runner:
             if self.state.get(name, {}).get("done"):
                 print(f"[reproduce] {name}: done earlier ({self.state[name]['seconds']:.0f} s)")
                 continue
+            if name != "collect" and not (self.data / "manifest.json").exists():
+                done = self.state.get("collect", {}).get("done")
+                raise StageError(
+                    f"stage {name} needs the dataset {self.data}, which is missing"
+                    + (
+                        " although stages.json marks collect done (a folder of committed "
+                        "results holds no data): reproduce into another --out"
+                        if done
+                        else ": run the collect stage first"
+                    )
+                )
             print(f"[reproduce] {name} ...", flush=True)
             t0 = time.perf_counter()
             extra = getattr(self, f"stage_{name}")() or {}

@@ -150,7 +150,7 @@ def test_generate_reproduces_each_family_from_gamma_alone(debug_cfg, tmp_path):
     )
     ctl = train_cnmp(cfg, actions, gammas, tmp_path / "c", progress=False)
     gap = float(np.mean(np.abs(up - down)[..., :6]))
-    err = trajectory_error_rad(ctl, actions, gammas)
+    err = trajectory_error_rad(ctl, actions, gammas, actions[0, 0])
     assert err < 0.2 * gap, (err, gap)
     # through the symbol interface: ints, one start pose, batched positions
     from symjax.models.cnmp import P0_CENTRE, P0_SCALE
@@ -160,6 +160,52 @@ def test_generate_reproduces_each_family_from_gamma_alone(debug_cfg, tmp_path):
     assert traj.shape == (2, T, 7)
     for fam, want in ((0, up.mean(0)), (1, down.mean(0))):
         assert np.mean(np.abs(traj[fam] - want)[..., :6]) < 0.3 * gap
+
+
+def test_inference_from_the_home_pose_on_data_with_a_constant_joint(debug_cfg, tmp_path):
+    """The exploration data never turn wrist 2: it stays at -pi/2 to float noise, while the home
+    pose that execution starts from says -1.5708, a few micro-radians away. The generated
+    trajectory must not notice: it is the one generated from the recorded start pose, and it
+    reproduces the demonstrations."""
+    from symjax.sim.scene import HOME_CTRL
+
+    T, n = debug_cfg.sim.T, 16
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 1.0, T)[None, :, None]
+    start = HOME_CTRL.astype(np.float64).copy()
+    start[4] = -np.pi / 2  # what the primitives' IK gives
+    shape = np.array([1.0, 0.5, -0.8, 0.6, 0.0, -1.0, 0.02])  # joint 4 never moves
+
+    def family(sign):
+        amp = rng.uniform(0.4, 0.6, (n, 1, 1))
+        x = start + sign * amp * np.sin(np.pi * t) * shape
+        x[..., 4] += rng.normal(0.0, 3e-9, x.shape[:2])
+        return x.astype(np.float32)
+
+    up, down = family(1.0), family(-1.0)
+    actions = np.concatenate([up, down])
+    gammas = np.concatenate([_gammas(n, 0, seed=2), _gammas(n, 1, seed=3)])
+    assert abs(float(HOME_CTRL[4]) - float(actions[0, 0, 4])) > 3e-6
+    cfg = _cfg(
+        debug_cfg,
+        encoder_hidden=(64, 64),
+        decoder_hidden=(64, 64),
+        lr=3e-3,
+        epochs=300,
+        batch_size=16,
+        checkpoint_every=300,
+    )
+    ctl = train_cnmp(cfg, actions, gammas, tmp_path / "c", progress=False)
+    gap = float(np.mean(np.abs(up - down)[..., :6]))
+    from_home = trajectory_error_rad(ctl, actions, gammas, HOME_CTRL)
+    from_data = trajectory_error_rad(ctl, actions, gammas, actions[:, 0])
+    assert from_home < 0.2 * gap, (from_home, gap)
+    assert abs(from_home - from_data) < 0.01 * gap, (from_home, from_data)
+    np.testing.assert_allclose(
+        ctl.generate(gammas, np.broadcast_to(HOME_CTRL, (2 * n, 7)))[0],
+        ctl.generate(gammas, actions[:, 0])[0],
+        atol=1e-3,
+    )
 
 
 def test_train_cnmp_resume_equals_uninterrupted(debug_cfg, tmp_path):

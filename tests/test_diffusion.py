@@ -11,10 +11,11 @@ import pytest
 from flax import nnx
 
 from symjax.baselines import dp_schedule as sch
-from symjax.baselines.dp_policy import DPNorm, Policy, check_dataset, from_unit, to_unit
+from symjax.baselines.dp_policy import DPNorm, Policy, check_dataset
 from symjax.baselines.dp_tasks import n_executions, subgoals
 from symjax.baselines.dp_train import build_net, make_optimizer, make_train_step
 from symjax.data.dataset import Dataset, DatasetError
+from symjax.data.norm import from_unit, to_unit
 from symjax.train.loop import TrainingError
 
 
@@ -138,10 +139,14 @@ def test_sampling_gives_finite_trajectories_within_limits(debug_cfg, debug_net, 
 def test_normalisation_round_trip_and_constant_channels():
     x = np.array([[0.0, 5.0], [2.0, 5.0], [1.0, 5.0]], np.float32)
     lo, hi = x.min(0), x.max(0)
-    u = to_unit(x, lo, hi)
+    floor = np.array([1e-3, 1e-3])
+    u = to_unit(x, lo, hi, floor)
     np.testing.assert_allclose(u[:, 0], [-1, 1, 0])
     np.testing.assert_allclose(u[:, 1], 0)
-    np.testing.assert_allclose(from_unit(u, lo, hi), x, atol=1e-6)
+    np.testing.assert_allclose(from_unit(u, lo, hi, floor), x, atol=1e-6)
+    # a channel narrower than its floor: a value just off the data stays near 0, not far out
+    narrow = to_unit(np.array([5.0 + 4e-6]), np.array([5.0]), np.array([5.0 + 3e-9]), 1e-3)
+    assert abs(float(narrow[0])) < 0.01
 
 
 def test_dataset_missing_arrays_is_refused():
@@ -166,7 +171,7 @@ class _HomePolicy:
         self.T, self.calls = T, []
 
     def sample(self, depth, p0, goal, key, ctrl_range=None):
-        from symjax.execute import HOME_CTRL
+        from symjax.sim.scene import HOME_CTRL
 
         self.calls.append((depth.shape, np.array(p0), np.array(goal)))
         return np.broadcast_to(HOME_CTRL, (len(p0), self.T, 7)).copy()

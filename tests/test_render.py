@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from symjax.execute import HOME_CTRL, execute
+from symjax.execute import execute
 from symjax.library import EffectLibrary
 from symjax.render import gl_available, render_episode, replay
 from symjax.sim.backends import CpuEngine, Rollout
-from symjax.sim.scene import build_scene
+from symjax.sim.scene import HOME_CTRL, build_scene
 
 N_SUB = 10
 

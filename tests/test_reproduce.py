@@ -3,8 +3,48 @@ the report (the full debug run is CI's separate step, see .ci/run)."""
 
 import dataclasses
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
+
+
+def symjax_cli(*args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    """The installed `symjax` console script (beside this interpreter), as a user runs it."""
+    exe = Path(sys.executable).with_name("symjax")
+    assert exe.exists(), f"no console script at {exe}: install the project (pip install -e .)"
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    return subprocess.run(
+        [str(exe), *args], capture_output=True, text=True, timeout=timeout, env=env
+    )
+
+
+def test_console_script_resumes_the_same_command_and_refuses_another_config(tmp_path):
+    out = str(tmp_path / "run")
+    first = symjax_cli("reproduce", "--preset", "debug", "--out", out, "--stages",
+                       "collect", "train", "--quiet")  # fmt: skip
+    assert first.returncode == 0, first.stderr
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["collect"]["backend"] == "cpu"  # resolved, as the stages ran
+    done = json.loads((tmp_path / "run" / "stages.json").read_text())
+    # the same command again, the backend spelled out this time: nothing is recomputed
+    again = symjax_cli("reproduce", "--preset", "debug", "--out", out, "--stages",
+                       "collect", "train", "--backend", "cpu", "--quiet")  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    assert "collect: done earlier" in again.stdout and "train: done earlier" in again.stdout
+    assert json.loads((tmp_path / "run" / "stages.json").read_text()) == done
+    assert json.loads((tmp_path / "run" / "config.json").read_text()) == cfg
+    # a later stage into the same folder runs (it is the same run)
+    assert json.loads((tmp_path / "run" / "results.json").read_text())["effect_error_cm"]
+    # another config: one line naming the field, exit 2, the run's files untouched
+    other = symjax_cli("reproduce", "--preset", "debug", "--out", out, "--stages", "collect",
+                       "--train.lr", "0.5", "--quiet")  # fmt: skip
+    assert other.returncode == 2
+    assert "train.lr" in other.stderr and "Traceback" not in other.stderr
+    assert len(other.stderr.strip().splitlines()) == 1
+    assert json.loads((tmp_path / "run" / "config.json").read_text()) == cfg
 
 
 def test_stages_resume_and_refuse_other_configs(debug_cfg, tmp_path, capsys):
@@ -22,7 +62,7 @@ def test_stages_resume_and_refuse_other_configs(debug_cfg, tmp_path, capsys):
     reproduce(cfg, tmp_path, "cpu", stages=["collect"], progress=False)
     assert "collect: done earlier" in capsys.readouterr().out
     other = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, lr=0.5))
-    with pytest.raises(StageError, match="different `train` config"):
+    with pytest.raises(StageError, match="train.lr = 0.0001, this call asks for 0.5"):
         reproduce(other, tmp_path, "cpu", stages=["collect"], progress=False)
     with pytest.raises(StageError, match="unknown stage"):
         reproduce(cfg, tmp_path, "cpu", stages=["colect"], progress=False)

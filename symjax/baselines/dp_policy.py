@@ -21,27 +21,9 @@ from flax import nnx
 from symjax.baselines.dp_schedule import alphas_cumprod, inference_timesteps, sample
 from symjax.config import DiffusionConfig
 from symjax.data.dataset import Dataset, DatasetError
+from symjax.data.norm import ACTION_FLOOR, POSITION_FLOOR, from_unit, limits, to_unit
 
 REQUIRED = ("depth", "actions", "positions", "init_pos")
-RANGE_EPS = 1e-4  # channels narrower than this map to 0 (as the reference's normaliser)
-
-
-def _limits(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    flat = np.asarray(x, np.float64).reshape(-1, x.shape[-1])
-    return flat.min(0).astype(np.float32), flat.max(0).astype(np.float32)
-
-
-def to_unit(x, lo, hi):
-    """[..., C] -> [-1, 1] per channel (constant channels -> 0)."""
-    rng = hi - lo
-    wide = rng >= RANGE_EPS
-    return np.where(wide, 2.0 * (x - lo) / np.where(wide, rng, 1.0) - 1.0, x - (lo + hi) / 2)
-
-
-def from_unit(u, lo, hi):
-    rng = hi - lo
-    wide = rng >= RANGE_EPS
-    return np.where(wide, (u + 1.0) / 2.0 * rng + lo, u + (lo + hi) / 2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,7 +43,7 @@ class DPNorm:
         pos = np.concatenate([a["init_pos"][rows], a["positions"][rows, -1]])
         d = np.asarray(a["depth"][rows], np.float64)
         return cls(
-            *_limits(a["actions"][rows]), *_limits(pos), float(d.mean()), float(max(d.std(), 1e-6))
+            *limits(a["actions"][rows]), *limits(pos), float(d.mean()), float(max(d.std(), 1e-3))
         )
 
     def to_dict(self) -> dict:
@@ -74,7 +56,10 @@ class DPNorm:
 
     def lowdim(self, p0, goal) -> np.ndarray:
         """[p_0, goal] normalised, [..., 6] float32."""
-        parts = [to_unit(np.asarray(x, np.float32), self.pos_min, self.pos_max) for x in (p0, goal)]
+        parts = [
+            to_unit(np.asarray(x, np.float32), self.pos_min, self.pos_max, POSITION_FLOOR)
+            for x in (p0, goal)
+        ]
         return np.concatenate(parts, axis=-1).astype(np.float32)
 
     def depth(self, depth) -> np.ndarray:
@@ -97,7 +82,9 @@ def dp_inputs(ds: Dataset, rows: np.ndarray, norm: DPNorm) -> dict[str, np.ndarr
     a = ds.arrays
     return {
         "depth": norm.depth(a["depth"][rows]),
-        "actions": to_unit(a["actions"][rows], norm.action_min, norm.action_max).astype(np.float32),
+        "actions": to_unit(
+            a["actions"][rows], norm.action_min, norm.action_max, ACTION_FLOOR
+        ).astype(np.float32),
         "lowdim": norm.lowdim(a["init_pos"][rows], a["positions"][rows, -1]),
     }
 
@@ -150,7 +137,8 @@ class Policy:
             c.clip_sample,
         )
         u = np.clip(np.asarray(u)[:B], -1.0, 1.0)
-        traj = from_unit(u, self.norm.action_min, self.norm.action_max).astype(np.float32)
+        lo, hi = self.norm.action_min, self.norm.action_max
+        traj = np.clip(from_unit(u, lo, hi, ACTION_FLOOR), lo, hi).astype(np.float32)
         if ctrl_range is not None:
             r = np.asarray(ctrl_range, np.float32)
             traj = np.clip(traj, r[:, 0], r[:, 1])

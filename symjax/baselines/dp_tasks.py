@@ -20,9 +20,9 @@ import jax
 import numpy as np
 
 from symjax.config import Config
-from symjax.execute import HOME_CTRL, _partial_fn
+from symjax.execute import _partial_fn
 from symjax.sim.depth import depth_images
-from symjax.sim.scene import Scene
+from symjax.sim.scene import HOME_CTRL, Scene
 
 
 @dataclasses.dataclass

@@ -16,6 +16,9 @@ GRIPPER_OPEN = 0.055  # finger joint target (m): inner pad faces 11 cm apart
 GRIPPER_CLOSED = 0.0
 # Elbow-up, tool-down configuration with the TCP at (0.65, 0, 0.35), yaw 0 (found by solve_ik).
 Q_HOME = (2.8704, -1.5986, 2.0120, -1.9842, -1.5708, 1.2996)
+# the control vector [7] of the home pose: arm at Q_HOME, gripper open; every demonstration and
+# every executed step starts here
+HOME_CTRL = np.array(Q_HOME + (GRIPPER_OPEN,), np.float32)
 OBJECT_GROUP, TABLE_GROUP = 0, 1  # geom groups the depth camera sees
 
 

@@ -17,6 +17,7 @@ from flax import nnx
 from tqdm.auto import tqdm
 
 from symjax.config import Config
+from symjax.data.norm import ACTION_FLOOR, mean_std
 from symjax.models.bottleneck import int_to_bits
 from symjax.models.cnmp import (
     CNMP,
@@ -44,10 +45,7 @@ class TrajNorm:
     @classmethod
     def fit(cls, trajs: np.ndarray) -> TrajNorm:
         """trajs [N, T, 7] raw."""
-        flat = np.asarray(trajs).reshape(-1, trajs.shape[-1]).astype(np.float64)
-        return cls(
-            flat.mean(0).astype(np.float32), np.maximum(flat.std(0), 1e-6).astype(np.float32)
-        )
+        return cls(*mean_std(trajs, ACTION_FLOOR))
 
     def standardise(self, x: np.ndarray) -> np.ndarray:
         return ((np.asarray(x) - self.mean) / self.std).astype(np.float32)
@@ -121,12 +119,14 @@ class Controller:
 
 
 def trajectory_error_rad(
-    controller: Controller, actions_raw: np.ndarray, gammas: np.ndarray
+    controller: Controller, actions_raw: np.ndarray, gammas: np.ndarray, theta0_raw: np.ndarray
 ) -> float:
     """Mean absolute error (rad) over demonstrations, time and the 6 arm joints of the trajectories
-    generated from (gamma, recorded theta_0) against the recorded ones. actions_raw [N, T, 7]."""
+    generated from (gamma, theta0_raw [7] or [N, 7]) against the recorded ones [N, T, 7]. Pass the
+    start pose that execution uses (HOME_CTRL): that is the condition the controller acts under."""
     actions_raw = np.asarray(actions_raw, np.float32)
-    pred, _ = controller.generate(np.asarray(gammas, np.float32), actions_raw[:, 0])
+    theta0 = np.broadcast_to(np.asarray(theta0_raw, np.float32), actions_raw[:, 0].shape)
+    pred, _ = controller.generate(np.asarray(gammas, np.float32), theta0)
     return float(np.mean(np.abs(pred[..., ARM] - actions_raw[..., ARM])))
 
 

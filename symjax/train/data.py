@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from symjax.data.dataset import Dataset, DatasetError
+from symjax.data.norm import ACTION_FLOOR, EFFECT_FLOOR, mean_std
 
 
 @dataclasses.dataclass(frozen=True)
@@ -20,11 +21,7 @@ class Norm:
 
     @classmethod
     def fit(cls, effects: np.ndarray, actions: np.ndarray) -> Norm:
-        def ms(x):
-            flat = x.reshape(-1, x.shape[-1]).astype(np.float64)
-            return flat.mean(0).astype(np.float32), np.maximum(flat.std(0), 1e-6).astype(np.float32)
-
-        return cls(*ms(effects), *ms(actions))
+        return cls(*mean_std(effects, EFFECT_FLOOR), *mean_std(actions, ACTION_FLOOR))
 
     def to_dict(self) -> dict:
         return {k: np.asarray(v).tolist() for k, v in dataclasses.asdict(self).items()}
