@@ -14,5 +14,6 @@ def experiment_args(description: str | None = None):
     ap.add_argument("--data", required=True, help="dataset directory from `symjax collect`")
     ap.add_argument("--out", required=True)
     ap.add_argument("--backend", default="auto", choices=["auto", "cpu", "mjx"])
+    ap.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
     args = ap.parse_args()
     return get_config(args.preset), args

@@ -1,6 +1,7 @@
 """Check a `symjax reproduce` results.json against DESIGN.md's schema: keys, types, value ranges.
 
-Run: python -m experiments.check_results results/quick/results.json   (exit 1 listing problems)
+Run: python -m experiments.check_results results/quick/results.json [--acts]   (exit 1 listing
+problems; --acts also checks that the run's agent reaches its goals)
 """
 
 from __future__ import annotations
@@ -75,13 +76,35 @@ def problems(res: dict, full: bool = True) -> list[str]:
     return out
 
 
-def main(path: str | Path, full: bool = True) -> list[str]:
+# `--acts`: the agent of a quick or paper run reaches its goals (Task 1 error far below the 25-45 cm
+# start-goal distance of the tests) and stacks some of the cube's tests
+ACTS_TASK1_CM = {"cube": 12.0, "block_x": 12.0, "block_y": 12.0}
+ACTS_TASK2_PCT = {"cube": 10.0}
+
+
+def acting_problems(res: dict) -> list[str]:
+    """Where the run's own agent (method "ours") misses the ACTS_* bounds."""
+    out = []
+    for key, bounds, ok in (
+        ("task1_error_cm", ACTS_TASK1_CM, lambda v, b: v <= b),
+        ("task2_success_pct", ACTS_TASK2_PCT, lambda v, b: v >= b),
+    ):
+        for obj, bound in bounds.items():
+            ours = res.get(key, {}).get(obj, {}).get("ours")
+            if ours is None:
+                out.append(f"{key}.{obj}.ours: missing")
+            elif not ok(ours["mean"], bound):
+                out.append(f"{key}.{obj}.ours = {ours['mean']:.2f}, the bound is {bound}")
+    return out
+
+
+def main(path: str | Path, full: bool = True, acts: bool = False) -> list[str]:
     res = json.loads(Path(path).read_text())
-    return problems(res, full)
+    return problems(res, full) + (acting_problems(res) if acts else [])
 
 
 if __name__ == "__main__":
-    found = main(sys.argv[1])
+    found = main(sys.argv[1], acts="--acts" in sys.argv[2:])
     for line in found:
         print(f"results check: {line}", file=sys.stderr)
     print(f"{sys.argv[1]}: {'ok' if not found else f'{len(found)} problem(s)'}")

@@ -59,6 +59,7 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     fewshot = _read(out / "plan" / "fewshot_results.json")
     dp = _read(out / "baseline" / "results.json")
     ablation = _read(out / "ablation" / "results.json")
+    oracle = _read(out / "plan" / "oracle_results.json")
     stages = _read(out / "stages.json") or {}
 
     res: dict = {
@@ -81,6 +82,11 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     pv = _task_pvalues([(s or {}).get("per_test") for s in (tasks, fewshot, dp)])
     if pv:
         res["task_pvalues"] = pv
+    if oracle:
+        res["oracle_ceiling"] = {
+            key: {o: {m: d["mean"] for m, d in ms.items()} for o, ms in oracle[key].items()}
+            for key in ("task1_error_cm", "task2_success_pct")
+        }
     if ablation:
         res["bit_ablation"] = ablation["bit_ablation"]
     if fewshot:
@@ -192,6 +198,8 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
                 "dp": (PAPER_DP_TASK1_CM, PAPER_DP_TASK2_PCT),
             },
         )
+    if "oracle_ceiling" in res:
+        L += _oracle_table(res)
     novel = [o for o in res.get("task1_error_cm", {}) if o in (fewshot or {}).get("fewshot", {})]
     if novel:
         paper = {
@@ -259,6 +267,38 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
         L += [f"- [{v}]({v})" for v in res.get("videos", [])]
         L.append("")
     return "\n".join(L)
+
+
+def _oracle_table(res: dict) -> list[str]:
+    """The agent beside its oracle ceilings, per seen object (means over runs)."""
+    oc = res["oracle_ceiling"]
+    L = [
+        "## Planning ceiling: the agent beside oracle parts",
+        "",
+        "Same tests, planner and success rule. *IK*: the agent's library, each action symbol "
+        "executed by exact inverse kinematics as the exploration primitive it stands for (what "
+        "the CNMP costs). *Oracle*: a library of the recorded interactions' mean effects per "
+        "primitive, direction sector and lift band, executed by exact IK (what planning over "
+        "averaged effects reaches).",
+        "",
+        "| object | Task 1 ours / IK / oracle (cm) | Task 2 ours / IK / oracle (%) |",
+        "| --- | ---: | ---: |",
+    ]
+    for o, ms in oc["task1_error_cm"].items():
+        ours1 = res.get("task1_error_cm", {}).get(o, {}).get("ours")
+        ours2 = res.get("task2_success_pct", {}).get(o, {}).get("ours")
+        t2 = oc["task2_success_pct"].get(o, {})
+
+        def f(x, d):
+            return "—" if x is None else f"{x:.{d}f}"
+
+        L.append(
+            f"| {o} | {f(ours1 and ours1['mean'], 2)} / {f(ms.get('ik'), 2)} / "
+            f"{f(ms.get('oracle'), 2)} | {f(ours2 and ours2['mean'], 0)} / {f(t2.get('ik'), 0)} "
+            f"/ {f(t2.get('oracle'), 0)} |"
+        )
+    L.append("")
+    return L
 
 
 def _planning_table(title: str, res: dict, objs: list[str], paper: dict) -> list[str]:

@@ -17,8 +17,9 @@ class SimConfig:
     T: int = 50  # control points per primitive (one number for the whole pipeline)
     duration_s: float = 5.0  # one primitive, physics time
     timestep: float = 0.002  # must equal the MJCF's <option timestep>
-    workspace_x: tuple[float, float] = (0.50, 0.80)  # initial object positions (m)
-    workspace_y: tuple[float, float] = (-0.20, 0.20)
+    # where objects are placed for exploration, and where the planning tests happen (m)
+    workspace_x: tuple[float, float] = (0.40, 0.90)
+    workspace_y: tuple[float, float] = (-0.30, 0.30)
     distance: float = 0.20  # push / carry distance (m)
     lift_range: tuple[float, float] = (0.05, 0.20)
     ik_iters: int = 30
@@ -78,6 +79,9 @@ class TrainConfig:
     checkpoint_every: int = 25  # epochs between `last` checkpoints (and NaN checks)
     variants: tuple[str, ...] = ("ours", "single_stage", "fully_connected")
     epoch_mode: str = "auto"  # scan (one lax.scan per epoch) | loop (jitted steps) | auto
+    # weight of the code-usage entropy of both bottlenecks subtracted from the loss (0: the
+    # paper's loss alone); symjax.train.losses.code_usage_entropy
+    usage_weight: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +95,7 @@ class CnmpConfig:
     # 1 trains exactly the inference condition (only the shared start pose is known)
     n_targets: int = 8  # query points per sample and step
     lr: float = 1e-3
+    weight_decay: float = 0.0  # AdamW's decoupled decay (0: Adam)
     epochs: int = 300
     batch_size: int = 64
     seed: int = 0
@@ -108,8 +113,10 @@ class PlanConfig:
     grid: float = 0.01  # closed-set cell (m), half the goal margin (5 mm: 72 % vs 99 % in budget)
     support_threshold: int = 3  # (z_o, z_a) pairs seen fewer times in training are not planned with
     min_t: int = 1  # shortest partial execution (control points)
-    bounds_x: tuple[float, float] = (0.25, 1.15)  # table area the object may be planned into (m)
-    bounds_y: tuple[float, float] = (-0.55, 0.55)
+    # where a plan may put the object (m): the workspace and 5 cm, so that every planned step
+    # starts about where the controller has seen the object (the CNMP is conditioned on it)
+    bounds_x: tuple[float, float] = (0.35, 0.95)
+    bounds_y: tuple[float, float] = (-0.35, 0.35)
     drift_delta: float = 0.03  # replan when the object is this far from the library's prediction
     tests_per_object: int = 100  # per task and run
     runs: int = 3  # independent test sets (seeds) per object and task
@@ -209,10 +216,19 @@ def _debug() -> Config:
 def _quick() -> Config:
     return Config(
         preset="quick",
+        # a smaller network than the paper's, so that a 2-core CPU can give it enough steps
+        model=ModelConfig(cnn_channels=(8, 16, 32, 32), d_model=32, n_heads=2),
         train=TrainConfig(
-            epochs=60, stage1_epochs=20, lr=1e-3, test_size=200, seeds=(0,), checkpoint_every=10
+            epochs=250,
+            stage1_epochs=30,
+            lr=1e-3,
+            batch_size=32,
+            test_size=200,
+            seeds=(0,),
+            checkpoint_every=50,
+            usage_weight=0.3,
         ),
-        cnmp=CnmpConfig(epochs=300, checkpoint_every=100),
+        cnmp=CnmpConfig(epochs=600, checkpoint_every=200),
         plan=PlanConfig(tests_per_object=20, runs=1, max_expansions=1000),
         dp=DiffusionConfig(  # ~1.3M parameters; the paper-size U-Net (250M) is for a GPU
             down_dims=(32, 64, 128),

@@ -91,10 +91,18 @@ def execute(
     z_o: int,
     start_qpos: np.ndarray,
     goals: np.ndarray,
+    obstacles: list | None = None,
 ) -> list[Episode]:
     """Plan and execute one test per row of start_qpos [B, nq] / goals [B, 3], all episodes of the
-    batch stepping together through the physics engine. Returns one Episode per test."""
-    params = PlanParams.from_config(cfg.plan)
+    batch stepping together through the physics engine. obstacles: per test, boxes its plans must
+    keep the object out of (`PlanParams.obstacles`). Returns one Episode per test."""
+    base = PlanParams.from_config(cfg.plan)
+    per_test = [
+        base
+        if not obstacles or not obstacles[b]
+        else dataclasses.replace(base, obstacles=obstacles[b])
+        for b in range(len(start_qpos))
+    ]
     E, allowed = library.for_object(z_o), library.allowed(z_o)
     q = scene.obj_qpos
     qpos = np.array(start_qpos, np.float64)
@@ -102,20 +110,22 @@ def execute(
     for b in range(len(qpos)):
         p0 = qpos[b, q : q + 3].copy()
         times: list = []
-        ep = Episode(goals[b], safe_plan(E, allowed, p0, goals[b], params, times), plan_ms=times)
+        ep = Episode(
+            goals[b], safe_plan(E, allowed, p0, goals[b], per_test[b], times), plan_ms=times
+        )
         ep.positions.append(p0)
         ep.predicted.append(p0)
         episodes.append(ep)
     partial = _partial_fn(cfg.sim.epilogue_points)
     home = scene.home_qpos()  # arm at home; object and target parts are copied in per step
     for k in range(cfg.plan.d_max):
-        for ep in episodes:  # drift check, then replan with the depth that is left
+        for b, ep in enumerate(episodes):  # drift check, then replan with the depth that is left
             if (
                 k > 0
                 and ep.next_step() is not None
                 and needs_replan(ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta)
             ):
-                left = dataclasses.replace(params, d_max=cfg.plan.d_max - k)
+                left = dataclasses.replace(per_test[b], d_max=cfg.plan.d_max - k)
                 ep.plan, ep.cursor = safe_plan(E, allowed, ep.final, ep.goal, left, ep.plan_ms), 0
                 ep.replans += 1
         active = [i for i, ep in enumerate(episodes) if ep.next_step() is not None]

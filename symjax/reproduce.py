@@ -6,6 +6,8 @@ Stages and where they write (under --out):
   train    train/                   Table I: variants x seeds (resumes from checkpoints)
   cnmp     plan/agent, plan/cnmp_results.json   library + CNMP of seed 0 of `ours`
   tasks    plan/results.json        Table II, ours (Task 1 and Task 2 on the seen objects)
+  oracle   plan/oracle_results.json  the same tests with exact-IK execution and recorded-mean
+                                    libraries in place of the learned parts (the ceiling)
   fewshot  plan/fewshot_results.json   Table III, effect matching vs visual symbols
   baseline baseline/results.json    Diffusion Policy on the seen and novel objects
   ablation ablation/results.json    action bits s_a in {4, 5, 6}
@@ -24,7 +26,9 @@ from pathlib import Path
 
 from symjax.config import Config
 
-STAGES = ("collect", "train", "cnmp", "tasks", "fewshot", "baseline", "ablation", "videos")
+STAGES = (
+    "collect", "train", "cnmp", "tasks", "oracle", "fewshot", "baseline", "ablation", "videos",
+)  # fmt: skip
 
 
 class StageError(RuntimeError):
@@ -161,6 +165,18 @@ class Runner:
             train_dir=self.out / "train",
         )
         return {"plan_s": res["planner"]["total_s"], "tasks_s": time.perf_counter() - t0}
+
+    def stage_oracle(self):
+        from experiments.oracle_ceiling import main
+
+        main(
+            self.cfg,
+            self.data,
+            self.out / "plan",
+            self.backend,
+            self.progress,
+            train_dir=self.out / "train",
+        )
 
     def stage_fewshot(self):
         from experiments.table3_fewshot import main

@@ -8,7 +8,7 @@ from symjax.config import Config
 from symjax.execute import execute
 from symjax.sim.backends import make_engine
 from symjax.sim.scene import build_scene
-from symjax.tasks import task1_tests, task2_tests
+from symjax.tasks import target_obstacles, task1_tests, task2_tests
 
 
 def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
@@ -23,7 +23,8 @@ def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
 def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: str, run_batch):
     """The shared shell of every task runner: n seeded tests of `task` on `obj`, batched per scene
     (one scene per target height in Task 2), each batch executed by
-    run_batch(scene, engine, qpos [B, nq], goals [B, 3], batch_index) -> episodes with `.final`.
+    run_batch(scene, engine, qpos [B, nq], tests, rows [B], batch_index) -> episodes with `.final`
+    (rows: the batch's indices into `tests`, whose goals it is to reach).
     -> {task, object, episodes, tests, errors_cm [n] (Task 1) | success [n] bool (Task 2)}."""
     from symjax.tasks import stacked
 
@@ -42,7 +43,7 @@ def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: s
                     for i in rows
                 ]
             )
-            eps = run_batch(scene, engine, qpos, tests.goal[rows], j)
+            eps = run_batch(scene, engine, qpos, tests, rows, j)
         finally:
             engine.close()
         for i, ep in zip(rows, eps, strict=True):
@@ -70,8 +71,12 @@ def run_task(
     """n seeded tests of `task` on `obj` planned with object symbol z_o. Task 1 -> errors_cm [n];
     Task 2 -> success [n] bool. Also the episodes, for reports and figures."""
 
-    def run_batch(scene, engine, qpos, goals, _):
-        return execute(cfg, scene, engine, controller, library, z_o, qpos, goals)
+    def run_batch(scene, engine, qpos, tests, rows, _):
+        boxes = target_obstacles(tests, scene.half_extent, scene.rest_z)
+        return execute(
+            cfg, scene, engine, controller, library, z_o, qpos, tests.goal[rows],
+            [boxes[i] for i in rows],
+        )  # fmt: skip
 
     out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)
     out["z_o"] = z_o

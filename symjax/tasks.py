@@ -1,4 +1,9 @@
-"""Seeded test generators: Task 1 (reposition beyond one primitive's reach) and Task 2 (stack)."""
+"""Seeded test generators: Task 1 (reposition beyond one primitive's reach) and Task 2 (stack).
+
+Tests happen where the agent explored: starts, goals and target blocks all lie on the
+exploration workspace (`SimConfig.workspace_x/_y`), as in the paper, whose advantage over the
+Diffusion Policy is in-distribution generalisation.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,13 @@ from symjax.config import Config
 
 TARGET_HEIGHTS = (0.04, 0.06, 0.08, 0.10)  # stacking-block heights (m): a few, so MJX compiles few
 TARGET_HALF = 0.04  # the target block is 8 x 8 cm
+DROP_HEIGHT = 0.03  # Task 2's goal: this far above the resting position on top (m)
+GOAL_MARGIN = 0.03  # Task 1 goals lie this far inside the workspace (m)
+MAX_DRAWS = 10_000  # per test, before the bounds are declared to leave no valid test
+
+
+class TaskError(ValueError):
+    """The config leaves no valid test (the message says which bounds)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,47 +36,73 @@ class Tests:
     target_height: np.ndarray
 
 
+def _inside(p: np.ndarray, cfg: Config, margin: float) -> bool:
+    (x0, x1), (y0, y1) = cfg.sim.workspace_x, cfg.sim.workspace_y
+    return x0 + margin <= p[0] <= x1 - margin and y0 + margin <= p[1] <= y1 - margin
+
+
+def _draw(rng, cfg: Config, d_range: tuple[float, float], margin: float, what: str):
+    """(start [2], point [2]): a start uniform on the workspace and a point d_range away in a
+    uniform direction, `margin` inside the workspace; TaskError after MAX_DRAWS tries."""
+    (x0, x1), (y0, y1) = cfg.sim.workspace_x, cfg.sim.workspace_y
+    for _ in range(MAX_DRAWS):
+        s = rng.uniform([x0, y0], [x1, y1])
+        ang, dist = rng.uniform(0, 2 * np.pi), rng.uniform(*d_range)
+        p = s + dist * np.array([np.cos(ang), np.sin(ang)])
+        if _inside(p, cfg, margin):
+            return s, p
+    raise TaskError(
+        f"no {what} {d_range[0]:.2f}-{d_range[1]:.2f} m from a start fits {margin:.2f} m inside "
+        f"the workspace x {cfg.sim.workspace_x}, y {cfg.sim.workspace_y} "
+        f"({MAX_DRAWS} draws): widen --sim.workspace-x / --sim.workspace-y"
+    )
+
+
 def task1_tests(cfg: Config, n: int, seed: int, rest_z: float) -> Tests:
-    """Start uniform on the exploration area; goal 25-45 cm away (beyond one 20 cm primitive) inside
-    the planning bounds, at the object's resting height."""
+    """Start uniform on the workspace; goal 25-45 cm away (beyond one 20 cm primitive), on the
+    workspace too, at the object's resting height."""
     rng = np.random.default_rng([1, seed])
-    sx, sy = cfg.sim.workspace_x, cfg.sim.workspace_y
-    bx, by = cfg.plan.bounds_x, cfg.plan.bounds_y
     start, goal = np.zeros((n, 2)), np.zeros((n, 3))
     for i in range(n):
-        while True:
-            s = rng.uniform([sx[0], sy[0]], [sx[1], sy[1]])
-            ang, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.25, 0.45)
-            g = s + dist * np.array([np.cos(ang), np.sin(ang)])
-            if bx[0] + 0.05 < g[0] < bx[1] - 0.05 and by[0] + 0.05 < g[1] < by[1] - 0.05:
-                break
+        s, g = _draw(rng, cfg, (0.25, 0.45), GOAL_MARGIN, "Task 1 goal")
         start[i], goal[i] = s, (g[0], g[1], rest_z)
     nan = np.full(n, np.nan)
     return Tests(1, start, goal, np.stack([nan, nan], 1), nan)
 
 
 def task2_tests(cfg: Config, n: int, seed: int, rest_z: float) -> Tests:
-    """Start uniform on the exploration area; a target block of a random height from TARGET_HEIGHTS
-    10-25 cm away; goal = resting on its top centre."""
+    """Start uniform on the workspace; a target block of a random height from TARGET_HEIGHTS
+    10-25 cm away, its footprint on the workspace; goal = DROP_HEIGHT above resting on its top
+    centre (the plan ends holding the object there, the epilogue lets it go)."""
     rng = np.random.default_rng([2, seed])
-    sx, sy = cfg.sim.workspace_x, cfg.sim.workspace_y
     start, txy = np.zeros((n, 2)), np.zeros((n, 2))
     height = rng.choice(TARGET_HEIGHTS, size=n)
     for i in range(n):
-        while True:
-            s = rng.uniform([sx[0], sy[0]], [sx[1], sy[1]])
-            ang, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.10, 0.25)
-            t = s + dist * np.array([np.cos(ang), np.sin(ang)])
-            if cfg.plan.bounds_x[0] + 0.1 < t[0] < cfg.plan.bounds_x[1] - 0.1 and abs(t[1]) < 0.4:
-                break
-        start[i], txy[i] = s, t
-    goal = np.concatenate([txy, (height + rest_z)[:, None]], axis=1)
+        start[i], txy[i] = _draw(rng, cfg, (0.10, 0.25), TARGET_HALF, "Task 2 target")
+    goal = np.concatenate([txy, (height + rest_z + DROP_HEIGHT)[:, None]], axis=1)
     return Tests(2, start, goal, txy, height)
 
 
+CLEARANCE = 0.01  # planned paths keep this far from the target block (m)
+
+
+def target_obstacles(tests: Tests, half_extent: np.ndarray, rest_z: float) -> list[tuple]:
+    """Per test, the boxes its planner must keep the object's centre out of: for Task 2 the target
+    block grown by the object's half size and CLEARANCE (so that the object passes beside it or
+    above its top), for Task 1 none. -> [B] tuples of (x0, y0, z0, x1, y1, z1) boxes."""
+    if tests.task != 2:
+        return [()] * len(tests.start)
+    grow = TARGET_HALF + np.asarray(half_extent[:2]) + CLEARANCE
+    out = []
+    for (x, y), h in zip(tests.target_xy, tests.target_height, strict=True):
+        top = float(h + rest_z + CLEARANCE)
+        out.append(((x - grow[0], y - grow[1], -1.0, x + grow[0], y + grow[1], top),))
+    return out
+
+
 def stacked(final_pos: np.ndarray, tests: Tests, rest_z: float, tol: float = 0.015) -> np.ndarray:
-    """Task 2 success [B]: the object rests on top of the target (within its footprint, at its
-    top)."""
+    """Task 2 success [B]: the object rests on top of the target (its centre over the target's
+    footprint, at the height of resting on its top)."""
     on_xy = np.all(np.abs(final_pos[:, :2] - tests.target_xy) < TARGET_HALF, axis=1)
     on_z = np.abs(final_pos[:, 2] - (tests.target_height + rest_z)) < tol
     return on_xy & on_z

@@ -214,6 +214,60 @@ def test_bounds_prune_the_only_way():
     assert res.reached and sorted(a for a, _ in res.steps) == [0, 1]
 
 
+def _path_points(lib, start, steps):
+    """Every predicted object position along a plan's steps [(z_a, t)]: [n, 3]."""
+    pts, p = [], np.asarray(start, float)
+    for a, t in steps:
+        pts.append(p + lib[a, :t])
+        p = p + lib[a, t - 1]
+    return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+
+def test_obstacles_are_gone_around_and_their_plans_never_enter_them():
+    T = 10
+    lib = np.zeros((3, T, 3))
+    ramp = np.linspace(0.03, 0.3, T)[:, None]
+    lib[0] = ramp * [1.0, 0.0, 0.0]  # 30 cm along +x
+    lib[1] = ramp / 3 * [0.0, 1.0, 0.0]  # 10 cm along +y
+    lib[2] = ramp / 3 * [0.0, -1.0, 0.0]  # 10 cm along -y
+    goal = START + [0.3, 0.0, 0.0]
+    free = plan(lib, np.ones(3, bool), START, goal, PlanParams(epsilon=0.005))
+    assert free.reached and free.steps == [(0, T)]
+    box = (0.83, -0.03, -0.1, 0.87, 0.03, 0.1)  # across the straight way
+    params = PlanParams(epsilon=0.005, obstacles=(box,))
+    res = plan(lib, np.ones(3, bool), START, goal, params)
+    assert res.reached and len(res.steps) == 3 and res.cost > free.cost
+    assert sorted(a for a, _ in res.steps) == [0, 1, 2]
+    pts = _path_points(lib, START, res.steps)
+    lo, hi = np.array(box[:3]), np.array(box[3:])
+    assert not np.any(np.all((pts >= lo) & (pts <= hi), axis=1))
+    # a goal behind a wall with no way around: the closest end stops before the wall
+    wall = (0.83, -0.5, -0.1, 0.87, 0.5, 0.1)
+    stuck = plan(lib, np.ones(3, bool), START, goal, PlanParams(epsilon=0.005, obstacles=(wall,)))
+    assert not stuck.reached
+    assert np.all(_path_points(lib, START, stuck.steps)[:, 0] < wall[0])
+    with pytest.raises(ValueError, match="obstacle"):
+        PlanParams(obstacles=((1.0, 0.0, 0.0, 0.5, 1.0, 1.0),))
+
+
+def test_obstacle_plans_match_brute_force_on_random_libraries():
+    rng = np.random.default_rng(7)
+    for _ in range(12):
+        lib = random_library(rng, 4, 3)
+        goal = START + lib[rng.integers(4), 2] + lib[rng.integers(4), 2]
+        mid = START + 0.5 * (goal - START)
+        box = tuple(mid - [0.02, 0.02, 0.05]) + tuple(mid + [0.02, 0.02, 0.05])
+        params = dataclasses.replace(EXACT, d_max=2, obstacles=(box,))
+        res = plan(lib, np.ones(4, bool), START, goal, params)
+        lo, hi = np.array(box[:3]), np.array(box[3:])
+        pts = _path_points(lib, START, res.steps)
+        assert not np.any(np.all((pts >= lo) & (pts <= hi), axis=1))
+        ref = brute_force(lib, np.ones(4, bool), START, goal, params)
+        assert res.reached == ref.reached
+        if ref.reached:
+            assert res.cost == pytest.approx(ref.cost, abs=1e-9)
+
+
 def test_disallowed_actions_never_used():
     lib = np.array([[[0.2, 0.0, 0.0]], [[0.1, 0.0, 0.0]]])  # a0 in one step, a1 in two
     goal = START + [0.2, 0.0, 0.0]

@@ -104,7 +104,8 @@ def run_dp_task(
 
     key = jax.random.fold_in(jax.random.key(cfg.dp.seed), 1000 * task + seed)
 
-    def run_batch(scene, engine, qpos, goals, j):
+    def run_batch(scene, engine, qpos, tests, rows, j):
+        goals = tests.goal[rows]
         return dp_execute(cfg, scene, engine, policy, qpos, goals, jax.random.fold_in(key, j))
 
     out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)

@@ -33,10 +33,14 @@ class EffectNet(nnx.Module):
         self.decoder = Decoder(cfg.s_o + cfg.s_a, T, cfg.decoder_hidden, rngs)
         self.tau = cfg.tau
 
-    def symbols(self, depth, actions, key=None):
+    def logits(self, depth, actions):
+        """Bottleneck logits (z_o [..., s_o], z_a [..., s_a]) before binarisation."""
+        return self.object_encoder(depth), self.action_encoder(actions)
+
+    def symbols(self, depth, actions, key=None, logits=None):
         """Hard symbols: Gumbel-sigmoid samples when `key` is given (training), else rounded
-        logits."""
-        lo, la = self.object_encoder(depth), self.action_encoder(actions)
+        logits. `logits`: the encoders' output when the caller has it already."""
+        lo, la = self.logits(depth, actions) if logits is None else logits
         if key is None:
             return binarize(lo), binarize(la)
         ko, ka = jax.random.split(key)

@@ -14,6 +14,7 @@ from symjax.planning.domain import (
     PlanParams,
     PlanResult,
     Transitions,
+    blocked,
     cheapest_per_cell,
     check_start_goal,
     execute_prediction,
@@ -168,6 +169,9 @@ def search(
     e_lo, e_hi = eff_t.min(axis=1)[:, None], eff_t.max(axis=1)[:, None]
     M = len(tr.cost)
     grid = _Grid(params)
+    boxes = params.boxes
+    if len(boxes) and successors is not None:
+        raise ValueError("obstacles need the library's own successors, not a model's")
     node_parent: list[int] = []  # expanded nodes: parent node and the transitions row into them
     node_m: list[int] = []
     fac, fac_eps = search_facets(tr, p0, goal, params)
@@ -247,9 +251,13 @@ def search(
         diff = succ - goal[:, None, None]  # the Euclidean norm summed as np.linalg.norm does
         dist = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
         # rounding is monotone: if the extreme moves stay inside, every move does
+        if len(boxes):  # moves whose predicted path enters an obstacle are never made
+            inside = False
         if not inside:
             ok = (succ >= low) & (succ <= high)
             ok = ok[0] & ok[1] & ok[2]
+            if len(boxes):
+                ok &= ~blocked(tr, pos.T, boxes)
             generated += int(ok.sum())
             dist = np.where(ok, dist, np.inf)  # out of bounds: never kept, never the closest
         else:
@@ -384,6 +392,10 @@ def _search_compiled(
         _TIE,
         fac,
         fac_eps,
+        np.ascontiguousarray(tr.paths, np.float64),
+        np.ascontiguousarray(tr.action, np.int64),
+        np.ascontiguousarray(tr.t, np.int64),
+        params.boxes,
     )
     if found[0] >= 0:
         rows = _rows(parent, row, int(found[0]), int(found[1]))
@@ -418,7 +430,10 @@ def _closest_by_beam(
         expansions += len(pos)
         eff = tr.effects[None] if successors is None else np.stack([successors(q)[0] for q in pos])
         succ = (pos[:, None, :] + eff).reshape(-1, 3)  # [n * M, 3]
-        ok = np.flatnonzero(in_bounds(succ, params))
+        ok = in_bounds(succ, params)
+        if len(params.boxes):
+            ok &= ~blocked(tr, pos, params.boxes).ravel()
+        ok = np.flatnonzero(ok)
         if len(ok) == 0:
             break
         parent, m = np.divmod(ok, M)
@@ -538,6 +553,8 @@ def brute_force(
         expansions += len(pos)
         succ = (pos[:, None, :] + tr.effects[None]).reshape(-1, 3)  # [N * M, 3]
         ok = in_bounds(succ, params)
+        if len(params.boxes):
+            ok &= ~blocked(tr, pos, params.boxes).ravel()
         parent, m = np.divmod(np.flatnonzero(ok), M)
         pos, g = succ[ok], g[parent] + tr.cost[m]
         rows = np.concatenate([rows[parent], m[:, None]], axis=1)

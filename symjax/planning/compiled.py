@@ -113,17 +113,45 @@ def _insert(hf_: np.ndarray, hi_: np.ndarray, k: int, v: float, j: int) -> int:
 
 
 @_inline
+def _clear_moves(okm, first, px, py, pz, paths, row_a, row_t, boxes):
+    """okm [M] = whether row m's path (paths[row_a[m], :row_t[m]] from (px, py, pz)) stays out
+    of every box [b, 6]; first [A] is scratch (the first control point inside a box)."""
+    A, T = paths.shape[0], paths.shape[1]
+    for a in range(A):
+        first[a] = T
+        for k in range(T):
+            x, y, z = px + paths[a, k, 0], py + paths[a, k, 1], pz + paths[a, k, 2]
+            hit = False
+            for b in range(boxes.shape[0]):
+                if (
+                    boxes[b, 0] <= x <= boxes[b, 3]
+                    and boxes[b, 1] <= y <= boxes[b, 4]
+                    and boxes[b, 2] <= z <= boxes[b, 5]
+                ):
+                    hit = True
+                    break
+            if hit:
+                first[a] = k
+                break
+    for m in range(okm.shape[0]):
+        okm[m] = row_t[m] <= first[row_a[m]]
+
+
+@_inline
 def _successor_f(
-    fa, r2, hg, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac, fac_eps, ae,
-    eps, action_cost, d_max, max_step, slack, tie,
+    fa, r2, hg, okm, first, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac, fac_eps,
+    ae, paths, row_a, row_t, boxes, eps, action_cost, d_max, max_step, slack, tie,
 ):  # fmt: skip
     """f of every successor of (px, py, pz) at depth d and cost gi into fa [M] (inf where out of
-    the bounds or where n(p) exceeds the steps left) and its squared distance to the goal into
-    r2 [M] (inf out of the bounds); returns how many lie inside the bounds. Vectorised by LLVM
-    (a min reduction in the loop would stop that); the same arithmetic every time it runs for a
-    node."""
+    the bounds, where its path enters an obstacle or where n(p) exceeds the steps left) and its
+    squared distance to the goal into r2 [M] (inf out of the bounds or through an obstacle);
+    returns how many lie inside the bounds and clear of the obstacles. Vectorised by LLVM (a min
+    reduction in the loop would stop that); the same arithmetic every time it runs for a node.
+    okm [M] holds True without obstacles; with them it is computed here for this node."""
     M = fa.shape[0]
     K = fac.shape[0]
+    if boxes.shape[0] > 0:
+        _clear_moves(okm, first, px, py, pz, paths, row_a, row_t, boxes)
     left = d_max - d - 1
     can = left > 0 and max_step > 0
     per_step = 1.0 / max_step if max_step > 0 else 1.0
@@ -141,7 +169,7 @@ def _successor_f(
     gx, gy, gz = goal[0], goal[1], goal[2]
     for m in range(M):
         x, y, z = px + ex[m], py + ey[m], pz + ez[m]
-        inside = (x >= lx) & (x <= ux) & (y >= ly) & (y <= uy) & (z >= lz) & (z <= uz)
+        inside = (x >= lx) & (x <= ux) & (y >= ly) & (y <= uy) & (z >= lz) & (z <= uz) & okm[m]
         dx, dy, dz = x - gx, y - gy, z - gz
         q = dx * dx + dy * dy + dz * dz
         gap = max(0.0, np.sqrt(q) - eps)
@@ -191,6 +219,10 @@ def astar_table(
     tie: float,
     fac: np.ndarray,
     fac_eps: np.ndarray,
+    paths: np.ndarray,
+    row_a: np.ndarray,
+    row_t: np.ndarray,
+    boxes: np.ndarray,
 ):
     """A* from p0 [3] to goal [3] over successors p + eff[m] (cost[m]), as `astar.search`
     documents it: heuristic (the distance bound, and the gauge of facets fac [K, 3] with
@@ -214,6 +246,7 @@ def astar_table(
     per_cell = 1.0 / grid  # multiplications: the cells are this kernel's own
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
     r2, fa, hg = np.empty(M), np.empty(M), np.zeros(M)
+    okm, first = np.ones(M, np.bool_), np.empty(paths.shape[0], np.int64)  # obstacle test
     K = fac.shape[0]
     ae = np.empty((K, M))  # fac_k · e_m, as astar._dot computes it
     for k in range(K):
@@ -279,8 +312,9 @@ def astar_table(
         g[e], depth[e], parent[e], row[e] = gi, d, i, m_in
         expansions += 1
         generated += _successor_f(
-            fa, r2, hg, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac, fac_eps, ae,
-            eps, action_cost, d_max, max_step, slack, tie,
+            fa, r2, hg, okm, first, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac,
+            fac_eps, ae, paths, row_a, row_t, boxes, eps, action_cost, d_max, max_step, slack,
+            tie,
         )  # fmt: skip
         # the _HEAD successors of lowest (f, row) into the expansion's head, and the closest
         hfe = head_f[e]
@@ -307,9 +341,9 @@ def astar_table(
             if t + 1 == head_n[e] and rest[e] > 0:  # the head is used up: the next _HEAD
                 last_f, last_m = head_f[e, t], m
                 _successor_f(
-                    fa, r2, hg, pos[e, 0], pos[e, 1], pos[e, 2], g[e], depth[e], ex, ey, ez,
-                    cost, low, high, goal, fac, fac_eps, ae, eps, action_cost, d_max, max_step,
-                    slack, tie,
+                    fa, r2, hg, okm, first, pos[e, 0], pos[e, 1], pos[e, 2], g[e], depth[e], ex,
+                    ey, ez, cost, low, high, goal, fac, fac_eps, ae, paths, row_a, row_t, boxes,
+                    eps, action_cost, d_max, max_step, slack, tie,
                 )  # fmt: skip
                 k = _head(fa, r2, head_f[e], head_j[e], last_f, last_m)[0]
                 head_n[e], head_at[e], rest[e] = k, 0, rest[e] - k

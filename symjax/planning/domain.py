@@ -30,6 +30,9 @@ class PlanParams:
     bounds_x: tuple[float, float] = (0.25, 1.15)
     bounds_y: tuple[float, float] = (-0.55, 0.55)
     bounds_z: tuple[float, float] = (-0.05, 0.6)
+    # boxes (x0, y0, z0, x1, y1, z1) that the object's predicted path may not enter: a
+    # transition (z_a, t) is refused when any of library[z_a, :t] from its node lies inside one
+    obstacles: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
     def __post_init__(self):
         checks = {
@@ -44,6 +47,10 @@ class PlanParams:
         for name in ("bounds_x", "bounds_y", "bounds_z"):
             lo, hi = getattr(self, name)
             checks[f"{name} low < high"] = lo < hi
+        for box in self.obstacles:
+            checks["an obstacle is (x0, y0, z0, x1, y1, z1) with x0 < x1, y0 < y1, z0 < z1"] = len(
+                box
+            ) == 6 and all(box[k] < box[k + 3] for k in range(3))
         bad = [rule for rule, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"PlanParams breaks: {', '.join(bad)} (got {self})")
@@ -69,6 +76,11 @@ class PlanParams:
         """Upper corner of the bounds, [3]."""
         return np.array([self.bounds_x[1], self.bounds_y[1], self.bounds_z[1]])
 
+    @property
+    def boxes(self) -> np.ndarray:
+        """The obstacles as float64 [n, 6] (n = 0 without any)."""
+        return np.asarray(self.obstacles, np.float64).reshape(-1, 6)
+
 
 DEFAULT_PARAMS = PlanParams()
 
@@ -90,12 +102,14 @@ class PlanResult:
 @dataclasses.dataclass(frozen=True)
 class Transitions:
     """The allowed (z_a, t) choices of a library, flattened: effects [M, 3] (m), cost [M],
-    action [M] (z_a), t [M] (1-based control point)."""
+    action [M] (z_a), t [M] (1-based control point); paths [A, T, 3], the library itself (the
+    way each action moves the object, for the obstacle test)."""
 
     effects: np.ndarray
     cost: np.ndarray
     action: np.ndarray
     t: np.ndarray
+    paths: np.ndarray
 
     @functools.cached_property
     def facets(self) -> np.ndarray:
@@ -189,9 +203,29 @@ def _transitions(lib: np.ndarray, mask: np.ndarray, params: PlanParams) -> Trans
     keep = _cheapest_per_effect_cell(effects, cost, params.grid / 2)
     a, t = np.repeat(actions, len(ts)), np.tile(ts, len(actions))
     arrays = [np.ascontiguousarray(x[keep]) for x in (effects, cost, a, t)]
+    arrays.append(np.array(lib, np.float64))  # a copy: the caller keeps its array writeable
     for x in arrays:
         x.flags.writeable = False
     return Transitions(*arrays)
+
+
+def first_hits(paths: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """For objects at points [n, 3] moved along paths [A, T, 3]: the first control-point index at
+    which each action's path enters one of boxes [b, 6], T where none does. -> [n, A] int."""
+    A, T, _ = paths.shape
+    pts = points[:, None, None, :] + paths[None]  # [n, A, T, 3]
+    hit = np.zeros(pts.shape[:3], bool)
+    for box in boxes:
+        hit |= np.all((pts >= box[:3]) & (pts <= box[3:]), axis=-1)
+    return np.where(hit.any(axis=2), hit.argmax(axis=2), T)
+
+
+def blocked(tr: Transitions, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Which transitions [n, M] would carry an object at points [n, 3] through one of boxes
+    [b, 6]: row m's path is paths[action[m], :t[m]]."""
+    if len(boxes) == 0:
+        return np.zeros((len(points), len(tr.cost)), bool)
+    return tr.t[None, :] > first_hits(tr.paths, points, boxes)[:, tr.action]
 
 
 def gauge_facets(effects: np.ndarray, cost: np.ndarray) -> np.ndarray:

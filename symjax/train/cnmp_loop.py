@@ -141,15 +141,17 @@ def _epoch_runner(graphdef, tx, cfg: Config, n: int, mode: str, mesh=None):
             donate_argnums=(0, 1),
         )
     plan = jax.jit(lambda k: random_batches(k, n, c.batch_size))
-    step = jax.jit(
-        make_step_fn(graphdef, tx, c.max_context, c.n_targets, mesh), donate_argnums=(0, 1)
-    )
+    one = make_step_fn(graphdef, tx, c.max_context, c.n_targets, mesh)
+
+    @functools.partial(jax.jit, donate_argnums=(0, 1))
+    def step(params, opt_state, rest, data, idx, keys, b):  # step b of the plan, sliced inside
+        return one(params, opt_state, rest, data, idx[b], keys[b])
 
     def epoch(params, opt_state, rest, data, key):
         idx, keys = plan(key)
         losses = []
         for b in range(idx.shape[0]):
-            params, opt_state, loss = step(params, opt_state, rest, data, idx[b], keys[b])
+            params, opt_state, loss = step(params, opt_state, rest, data, idx, keys, b)
             losses.append(loss)
         return params, opt_state, jnp.stack(losses)
 
@@ -196,7 +198,7 @@ def train_cnmp(
     n, T = actions.shape[:2]
 
     graphdef, params, rest = nnx.split(CNMP(G, c, nnx.Rngs(c.seed)), nnx.Param, ...)
-    tx = optax.adam(c.lr)
+    tx = optax.adamw(c.lr, weight_decay=c.weight_decay) if c.weight_decay else optax.adam(c.lr)
     opt_state = tx.init(params)
     params, opt_state, rest = replicate((params, opt_state, rest), mesh)
     start = 0

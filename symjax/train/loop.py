@@ -63,30 +63,40 @@ def resolve_epoch_mode(mode: str) -> str:
     return mode
 
 
-def make_epoch_runner(graphdef, tx, batch_size: int, n: int, mode: str, mesh=None):
+def make_epoch_runner(
+    graphdef, tx, batch_size: int, n: int, mode: str, mesh=None, usage_weight: float = 0.0
+):
     """epoch(params, opt_state, rest, data, keys [S], action_mask, channel_mask) over S seeds at
     once; "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python. Same
     numbers. `mesh`: split each seed's minibatch over the devices (the seed axis stays whole)."""
     if mode == "scan":
         return jax.jit(
             jax.vmap(
-                make_epoch_fn(graphdef, tx, batch_size, mesh),
+                make_epoch_fn(graphdef, tx, batch_size, mesh, usage_weight),
                 in_axes=(0, 0, None, None, 0, None, None),
             ),
             donate_argnums=(0, 1),
         )
     plan = jax.jit(jax.vmap(lambda k: epoch_plan(k, n, batch_size)))
-    step = jax.jit(
-        jax.vmap(make_step_fn(graphdef, tx, mesh), in_axes=(0, 0, None, None, 0, 0, None, None)),
-        donate_argnums=(0, 1),
+    one = jax.vmap(
+        make_step_fn(graphdef, tx, mesh, usage_weight),
+        in_axes=(0, 0, None, None, 0, 0, None, None),
     )
+
+    # step b of the epoch's plan is taken inside the jitted call: slicing the plan from Python
+    # would dispatch two small ops per step
+    @functools.partial(jax.jit, donate_argnums=(0, 1))
+    def step(params, opt_state, rest, data, idx, step_keys, b, action_mask, channel_mask):
+        return one(
+            params, opt_state, rest, data, idx[:, b], step_keys[:, b], action_mask, channel_mask
+        )
 
     def epoch(params, opt_state, rest, data, keys, action_mask, channel_mask):
         idx, step_keys = plan(keys)
         losses = []
         for b in range(idx.shape[1]):
             params, opt_state, loss = step(
-                params, opt_state, rest, data, idx[:, b], step_keys[:, b], action_mask, channel_mask
+                params, opt_state, rest, data, idx, step_keys, b, action_mask, channel_mask
             )
             losses.append(loss)
         return params, opt_state, jnp.stack(losses, axis=1)
@@ -190,6 +200,7 @@ def train_variant(
         len(splits.train),
         resolve_epoch_mode(cfg.train.epoch_mode),
         mesh,
+        cfg.train.usage_weight,
     )
     predict = jax.jit(jax.vmap(make_predict_fn(graphdef), in_axes=(0, None, None, None)))
     full_mask = jnp.array(ALL_CHANNELS)

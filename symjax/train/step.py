@@ -9,7 +9,7 @@ from flax import nnx
 from jax.sharding import Mesh
 
 from symjax.sharding import constrain_batch
-from symjax.train.losses import effect_loss
+from symjax.train.losses import code_usage_entropy, effect_loss
 
 
 def epoch_plan(key: jax.Array, n: int, batch_size: int) -> tuple[jax.Array, jax.Array]:
@@ -22,24 +22,37 @@ def epoch_plan(key: jax.Array, n: int, batch_size: int) -> tuple[jax.Array, jax.
 
 
 def make_step_fn(
-    graphdef: nnx.GraphDef, tx: optax.GradientTransformation, mesh: Mesh | None = None
+    graphdef: nnx.GraphDef,
+    tx: optax.GradientTransformation,
+    mesh: Mesh | None = None,
+    usage_weight: float = 0.0,
 ):
     """-> step(params, opt_state, rest, data, idx, key, action_mask, channel_mask)
     -> (params, opt_state, loss): one Adam step on rows idx of the device-resident `data`
     (depth [N, 64, 64], actions [N, T, 7], effects [N, T, 7], standardised). With a mesh of
     several devices the minibatch is split over its "data" axis; params stay replicated, so XLA
-    sums the per-device gradients (an all-reduce) into the same mean-loss gradient."""
+    sums the per-device gradients (an all-reduce) into the same mean-loss gradient.
+
+    usage_weight > 0 subtracts that multiple of the code-usage entropy of both bottlenecks (the
+    action bits the stage uses only) from the loss: a bottleneck that puts every sample on a few
+    codes pays for it. The returned loss is the effect loss alone."""
 
     def loss_fn(params, rest, batch, key, action_mask, channel_mask):
         model = nnx.merge(graphdef, params, rest)
-        pred, _, _ = model(batch["depth"], batch["actions"], key, action_mask)
-        return effect_loss(pred, batch["effects"], channel_mask)
+        logits = model.logits(batch["depth"], batch["actions"])
+        z_o, z_a = model.symbols(batch["depth"], batch["actions"], key, logits)
+        pred = model.decode(z_o, z_a, action_mask)
+        loss = effect_loss(pred, batch["effects"], channel_mask)
+        if not usage_weight:
+            return loss, loss
+        usage = code_usage_entropy(logits[0]) + code_usage_entropy(logits[1], action_mask)
+        return loss - usage_weight * usage, loss
 
-    grad_fn = jax.value_and_grad(loss_fn)
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
     def step(params, opt_state, rest, data, idx, key, action_mask, channel_mask):
         batch = constrain_batch(jax.tree.map(lambda a: a[idx], data), mesh)
-        loss, grads = grad_fn(params, rest, batch, key, action_mask, channel_mask)
+        (_, loss), grads = grad_fn(params, rest, batch, key, action_mask, channel_mask)
         updates, opt_state = tx.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, loss
 
@@ -51,11 +64,12 @@ def make_epoch_fn(
     tx: optax.GradientTransformation,
     batch_size: int,
     mesh: Mesh | None = None,
+    usage_weight: float = 0.0,
 ):
     """-> epoch(params, opt_state, rest, data, key, action_mask, channel_mask)
     -> (params, opt_state, losses [n_batches]): the whole epoch as one lax.scan over `step`.
     The caller jits (donating params and opt_state) and vmaps over seeds."""
-    step = make_step_fn(graphdef, tx, mesh)
+    step = make_step_fn(graphdef, tx, mesh, usage_weight)
 
     def epoch(params, opt_state, rest, data, key, action_mask, channel_mask):
         idx, keys = epoch_plan(key, data["effects"].shape[0], batch_size)
@@ -77,12 +91,13 @@ def make_predict_fn(graphdef: nnx.GraphDef, chunk: int = 512):
     def predict(params, rest, depth, actions):
         model = nnx.merge(graphdef, params, rest)
         n = depth.shape[0]
-        pad = (-n) % chunk
+        size = min(chunk, n)  # a small set is not padded up to a whole chunk
+        pad = (-n) % size
         d = jnp.pad(depth, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(
-            -1, chunk, *depth.shape[1:]
+            -1, size, *depth.shape[1:]
         )
         a = jnp.pad(actions, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(
-            -1, chunk, *actions.shape[1:]
+            -1, size, *actions.shape[1:]
         )
         out = jax.lax.map(lambda xs: model(xs[0], xs[1]), (d, a))
         return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:])[:n], out)

@@ -1,0 +1,101 @@
+"""The planning ceiling: Tasks 1 and 2 with oracle parts in place of the learned ones, on the same
+seeded tests, planner, execution loop and success rule as Table II.
+
+Per seen object, two rows to set beside the agent's own (Table II: the decoder's library executed
+by the CNMP):
+  ik      the decoder's library, each action symbol executed by exact IK as the exploration
+          primitive its training interactions had (symjax.oracle.IkController): what the CNMP costs
+  oracle  a library of the recorded interactions' mean effects per primitive x direction sector x
+          lift band (symjax.oracle.data_library), executed by exact IK: what planning over
+          averaged effects can reach at all
+Run: python -m experiments.oracle_ceiling --preset quick --data runs/quick/data
+  --out runs/quick/plan --train-dir runs/quick/train
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from symjax.config import Config
+
+METHODS = ("ik", "oracle")
+
+
+def oracle_agents(cfg: Config, ds, agent) -> dict:
+    """{"ik": (library, table), "oracle": (library, table)}: the libraries the two oracle rows plan
+    over and what their action symbols stand for."""
+    from symjax.oracle import data_library, symbol_table
+    from symjax.train.evaluate import symbols
+
+    rows = agent.trained.splits.train
+    a = ds.arrays
+    _, za = symbols(agent.trained, ds, rows, agent.seed_index)
+    ik = symbol_table(za, a["primitive"][rows], a["params"][rows], 2**cfg.model.s_a)
+    lib, table = data_library(
+        a["effects"][rows],
+        a["object"][rows],
+        a["primitive"][rows],
+        a["params"][rows],
+        len(ds.objects),
+        threshold=cfg.plan.support_threshold,
+    )
+    return {"ik": (agent.library, ik), "oracle": (lib, table)}
+
+
+def main(
+    cfg: Config,
+    data: str | Path,
+    out: str | Path,
+    backend: str = "auto",
+    progress: bool = True,
+    train_dir: str | Path | None = None,
+) -> dict:
+    from experiments._stats import summary
+    from symjax.agent import train_agent
+    from symjax.oracle import IkController
+    from symjax.run_tasks import object_symbol, run_tests
+    from symjax.sim.scene import build_scene
+
+    out = Path(out)
+    ds, agent = train_agent(cfg, data, out, progress, train_dir)
+    parts = oracle_agents(cfg, ds, agent)
+    t1, t2, per_test = {}, {}, {"task1": {}, "task2": {}}
+    for obj in cfg.plan.task_objects:
+        half = build_scene(obj).half_extent
+        visual = object_symbol(agent.trained, obj, cfg)
+        lib, table = parts["ik"]
+        runs = {"ik": (visual, lib, IkController(table, half, cfg.sim))}
+        if obj in ds.objects:  # the recorded library knows only the training objects
+            lib, table = parts["oracle"]
+            runs["oracle"] = (ds.objects.index(obj), lib, IkController(table, half, cfg.sim))
+        for method, (z_o, lib, ctl) in runs.items():
+            r = run_tests(cfg, obj, z_o, lib, ctl, backend)
+            t1.setdefault(obj, {})[method] = summary(r["task1_errors_cm"].mean(axis=1))
+            t2.setdefault(obj, {})[method] = summary(100.0 * r["task2_success"].mean(axis=1))
+            per_test["task1"].setdefault(obj, {})[method] = r["task1_errors_cm"].round(3).tolist()
+            per_test["task2"].setdefault(obj, {})[method] = r["task2_success"].tolist()
+            if progress:
+                print(
+                    f"[oracle] {obj:<8} {method:<7} task 1 {t1[obj][method]['mean']:6.2f} cm  "
+                    f"task 2 {t2[obj][method]['mean']:5.1f} %",
+                    flush=True,
+                )
+    res = {
+        "preset": cfg.preset,
+        "methods": list(METHODS),
+        "task1_error_cm": t1,
+        "task2_success_pct": t2,
+        "per_test": per_test,
+        "tests_per_object": cfg.plan.tests_per_object,
+        "runs": cfg.plan.runs,
+    }
+    (out / "oracle_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    return res
+
+
+if __name__ == "__main__":
+    from experiments._cli import experiment_args
+
+    cfg, a = experiment_args(__doc__)
+    main(cfg, a.data, a.out, a.backend, train_dir=getattr(a, "train_dir", None))
