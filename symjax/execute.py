@@ -91,18 +91,12 @@ def execute(
     z_o: int,
     start_qpos: np.ndarray,
     goals: np.ndarray,
-    obstacles: list | None = None,
+    params: list[PlanParams] | None = None,
 ) -> list[Episode]:
     """Plan and execute one test per row of start_qpos [B, nq] / goals [B, 3], all episodes of the
-    batch stepping together through the physics engine. obstacles: per test, boxes its plans must
-    keep the object out of (`PlanParams.obstacles`). Returns one Episode per test."""
-    base = PlanParams.from_config(cfg.plan)
-    per_test = [
-        base
-        if not obstacles or not obstacles[b]
-        else dataclasses.replace(base, obstacles=obstacles[b])
-        for b in range(len(start_qpos))
-    ]
+    batch stepping together through the physics engine. params: per test, the planner's settings
+    (obstacles, goal segment; default: cfg.plan's for all). Returns one Episode per test."""
+    per_test = params or [PlanParams.from_config(cfg.plan)] * len(start_qpos)
     E, allowed = library.for_object(z_o), library.allowed(z_o)
     q = scene.obj_qpos
     qpos = np.array(start_qpos, np.float64)

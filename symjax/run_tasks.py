@@ -8,7 +8,7 @@ from symjax.config import Config
 from symjax.execute import execute
 from symjax.sim.backends import make_engine
 from symjax.sim.scene import build_scene
-from symjax.tasks import target_obstacles, task1_tests, task2_tests
+from symjax.tasks import task1_tests, task2_tests, task_params
 
 
 def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
@@ -72,10 +72,10 @@ def run_task(
     Task 2 -> success [n] bool. Also the episodes, for reports and figures."""
 
     def run_batch(scene, engine, qpos, tests, rows, _):
-        boxes = target_obstacles(tests, scene.half_extent, scene.rest_z)
+        params = task_params(cfg, tests, scene.half_extent, scene.rest_z)
         return execute(
             cfg, scene, engine, controller, library, z_o, qpos, tests.goal[rows],
-            [boxes[i] for i in rows],
+            [params[i] for i in rows],
         )  # fmt: skip
 
     out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)

@@ -15,7 +15,8 @@ from symjax.config import Config
 
 TARGET_HEIGHTS = (0.04, 0.06, 0.08, 0.10)  # stacking-block heights (m): a few, so MJX compiles few
 TARGET_HALF = 0.04  # the target block is 8 x 8 cm
-DROP_HEIGHT = 0.03  # Task 2's goal: this far above the resting position on top (m)
+# Task 2's goal: the object held this far above resting on the target's top (m), then let go
+DROP_RANGE = (0.01, 0.10)
 GOAL_MARGIN = 0.03  # Task 1 goals lie this far inside the workspace (m)
 MAX_DRAWS = 10_000  # per test, before the bounds are declared to leave no valid test
 
@@ -72,18 +73,25 @@ def task1_tests(cfg: Config, n: int, seed: int, rest_z: float) -> Tests:
 
 def task2_tests(cfg: Config, n: int, seed: int, rest_z: float) -> Tests:
     """Start uniform on the workspace; a target block of a random height from TARGET_HEIGHTS
-    10-25 cm away, its footprint on the workspace; goal = DROP_HEIGHT above resting on its top
-    centre (the plan ends holding the object there, the epilogue lets it go)."""
+    10-25 cm away, its footprint on the workspace; goal = the middle of the DROP_RANGE segment
+    above resting on its top centre (`drop_span`: the plan ends holding the object anywhere along
+    it, over the target, and the epilogue lets it go)."""
     rng = np.random.default_rng([2, seed])
     start, txy = np.zeros((n, 2)), np.zeros((n, 2))
     height = rng.choice(TARGET_HEIGHTS, size=n)
     for i in range(n):
         start[i], txy[i] = _draw(rng, cfg, (0.10, 0.25), TARGET_HALF, "Task 2 target")
-    goal = np.concatenate([txy, (height + rest_z + DROP_HEIGHT)[:, None]], axis=1)
+    mid = (DROP_RANGE[0] + DROP_RANGE[1]) / 2
+    goal = np.concatenate([txy, (height + rest_z + mid)[:, None]], axis=1)
     return Tests(2, start, goal, txy, height)
 
 
 CLEARANCE = 0.01  # planned paths keep this far from the target block (m)
+
+
+def drop_span(task: int) -> float:
+    """Half-length (m) of the vertical goal segment of a task's tests (`PlanParams.goal_span`)."""
+    return (DROP_RANGE[1] - DROP_RANGE[0]) / 2 if task == 2 else 0.0
 
 
 def target_obstacles(tests: Tests, half_extent: np.ndarray, rest_z: float) -> list[tuple]:
@@ -98,6 +106,20 @@ def target_obstacles(tests: Tests, half_extent: np.ndarray, rest_z: float) -> li
         top = float(h + rest_z + CLEARANCE)
         out.append(((x - grow[0], y - grow[1], -1.0, x + grow[0], y + grow[1], top),))
     return out
+
+
+def task_params(cfg: Config, tests: Tests, half_extent: np.ndarray, rest_z: float) -> list:
+    """The planner's settings for each test [B]: cfg.plan's, with Task 2's goal segment and
+    target block as an obstacle."""
+    from symjax.planning import PlanParams
+
+    base = PlanParams.from_config(cfg.plan)
+    if tests.task != 2:
+        return [base] * len(tests.start)
+    return [
+        dataclasses.replace(base, goal_span=drop_span(2), obstacles=boxes)
+        for boxes in target_obstacles(tests, half_extent, rest_z)
+    ]
 
 
 def stacked(final_pos: np.ndarray, tests: Tests, rest_z: float, tol: float = 0.015) -> np.ndarray:

@@ -268,6 +268,31 @@ def test_obstacle_plans_match_brute_force_on_random_libraries():
             assert res.cost == pytest.approx(ref.cost, abs=1e-9)
 
 
+def test_goal_segment_accepts_any_height_along_it_and_matches_brute_force():
+    lib = np.zeros((2, 1, 3))
+    lib[0, 0] = [0.2, 0.0, 0.09]  # carries 9 cm up
+    lib[1, 0] = [0.2, 0.0, 0.0]
+    goal = START + [0.2, 0.0, 0.07]
+    ball = plan(lib, np.ones(2, bool), START, goal, PlanParams(epsilon=0.01))
+    assert not ball.reached  # 2 and 7 cm off in z
+    seg = plan(lib, np.ones(2, bool), START, goal, PlanParams(epsilon=0.01, goal_span=0.045))
+    assert seg.reached and seg.steps == [(0, 1)] and seg.distance == pytest.approx(0.0)
+    rng = np.random.default_rng(11)
+    for _ in range(12):
+        lib = random_library(rng, 4, 3)
+        lib[..., 2] *= 5
+        goal = START + lib[rng.integers(4), 2] + [0.0, 0.0, rng.uniform(-0.1, 0.1)]
+        params = dataclasses.replace(EXACT, d_max=2, goal_span=0.04)
+        res = plan(lib, np.ones(4, bool), START, goal, params)
+        ref = brute_force(lib, np.ones(4, bool), START, goal, params)
+        assert res.reached == ref.reached
+        if ref.reached:
+            assert res.cost == pytest.approx(ref.cost, abs=1e-9)
+        end = res.positions[-1] - goal
+        dz = max(0.0, abs(end[2]) - 0.04)
+        assert res.distance == pytest.approx(np.sqrt(end[0] ** 2 + end[1] ** 2 + dz**2))
+
+
 def test_disallowed_actions_never_used():
     lib = np.array([[[0.2, 0.0, 0.0]], [[0.1, 0.0, 0.0]]])  # a0 in one step, a1 in two
     goal = START + [0.2, 0.0, 0.0]

@@ -18,6 +18,7 @@ from symjax.planning.domain import (
     cheapest_per_cell,
     check_start_goal,
     execute_prediction,
+    goal_distance,
     in_bounds,
     not_reached,
     reached,
@@ -150,7 +151,7 @@ def search(
     have been one node at a time (the closed set's g test). Where a cell holds one point (a fine
     grid) grouping changes the work, not the plan's cost; with coarser cells both orders are
     optimal up to the grid, and on the paper tests they agree on the cost of 95 %."""
-    d0 = float(np.linalg.norm(p0 - goal))
+    d0 = float(goal_distance(p0 - goal, params.goal_span))
     if d0 <= params.epsilon:
         msg = "start already within epsilon of the goal: empty plan"
         return PlanResult([], p0[None], True, d0, 0.0, 0, msg)
@@ -248,8 +249,7 @@ def search(
             cost = np.stack([c for _, c in out])
             inside = False
         succ = pos[:, :, None] + eff  # [3, k, M]: row j = the successors of group node j
-        diff = succ - goal[:, None, None]  # the Euclidean norm summed as np.linalg.norm does
-        dist = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
+        dist = goal_distance(succ - goal[:, None, None], params.goal_span)
         # rounding is monotone: if the extreme moves stay inside, every move does
         if len(boxes):  # moves whose predicted path enters an obstacle are never made
             inside = False
@@ -383,6 +383,7 @@ def _search_compiled(
         params.low,
         params.high,
         float(params.epsilon),
+        float(params.goal_span),
         float(params.action_cost),
         int(params.d_max),
         float(tr.max_step),
@@ -424,7 +425,7 @@ def _closest_by_beam(
     grid cells nearest the goal. Returns its distance, transitions rows and the expansions spent."""
     M = len(tr.cost)
     pos, rows = p0[None], np.zeros((1, 0), np.int64)
-    best: tuple[float, list[int]] = (float(np.linalg.norm(p0 - goal)), [])
+    best: tuple[float, list[int]] = (float(goal_distance(p0 - goal, params.goal_span)), [])
     expansions = 0
     for _ in range(params.d_max):
         expansions += len(pos)
@@ -438,7 +439,7 @@ def _closest_by_beam(
             break
         parent, m = np.divmod(ok, M)
         succ = succ[ok]
-        dist = np.linalg.norm(succ - goal, axis=1)
+        dist = goal_distance((succ - goal).T, params.goal_span)
         keep = cheapest_per_cell(grid.cells(succ.T), dist)
         keep = keep[np.argsort(dist[keep], kind="stable")[:width]]
         pos, rows = succ[keep], np.concatenate([rows[parent[keep]], m[keep, None]], axis=1)
@@ -534,12 +535,12 @@ def brute_force(
         raise ValueError(f"{M} choices over d_max = {params.d_max} steps is too many to enumerate")
     pos, g, rows = p0[None], np.zeros(1), np.zeros((1, 0), np.int64)
     found: tuple[float, np.ndarray, float] | None = None  # cost, rows, distance
-    closest = (float(np.linalg.norm(p0 - goal)), rows[0])
+    closest = (float(goal_distance(p0 - goal, params.goal_span)), rows[0])
     expansions = 0
     for depth in range(params.d_max + 1):
         if len(pos) == 0:  # every sequence of this length leaves the bounds
             break
-        dist = np.linalg.norm(pos - goal, axis=1)
+        dist = goal_distance((pos - goal).T, params.goal_span)
         hit = np.flatnonzero(dist <= params.epsilon)
         if len(hit):
             j = hit[np.argmin(g[hit])]

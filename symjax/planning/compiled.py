@@ -140,14 +140,17 @@ def _clear_moves(okm, first, px, py, pz, paths, row_a, row_t, boxes):
 @_inline
 def _successor_f(
     fa, r2, hg, okm, first, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac, fac_eps,
-    ae, paths, row_a, row_t, boxes, eps, action_cost, d_max, max_step, slack, tie,
+    ae, paths, row_a, row_t, boxes, sc, d_max,
 ):  # fmt: skip
     """f of every successor of (px, py, pz) at depth d and cost gi into fa [M] (inf where out of
     the bounds, where its path enters an obstacle or where n(p) exceeds the steps left) and its
     squared distance to the goal into r2 [M] (inf out of the bounds or through an obstacle);
     returns how many lie inside the bounds and clear of the obstacles. Vectorised by LLVM (a min
     reduction in the loop would stop that); the same arithmetic every time it runs for a node.
-    okm [M] holds True without obstacles; with them it is computed here for this node."""
+    okm [M] holds True without obstacles; with them it is computed here for this node. sc holds
+    (epsilon, goal span, action cost, longest move, slack, tie): numba inlines at most 30
+    arguments."""
+    eps, span, action_cost, max_step, slack, tie = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
     M = fa.shape[0]
     K = fac.shape[0]
     if boxes.shape[0] > 0:
@@ -170,7 +173,7 @@ def _successor_f(
     for m in range(M):
         x, y, z = px + ex[m], py + ey[m], pz + ez[m]
         inside = (x >= lx) & (x <= ux) & (y >= ly) & (y <= uy) & (z >= lz) & (z <= uz) & okm[m]
-        dx, dy, dz = x - gx, y - gy, z - gz
+        dx, dy, dz = x - gx, y - gy, max(0.0, abs(z - gz) - span)  # to the goal segment
         q = dx * dx + dy * dy + dz * dz
         gap = max(0.0, np.sqrt(q) - eps)
         ratio = gap * per_step - slack
@@ -210,6 +213,7 @@ def astar_table(
     low: np.ndarray,
     high: np.ndarray,
     eps: float,
+    span: float,
     action_cost: float,
     d_max: int,
     max_step: float,
@@ -244,6 +248,7 @@ def astar_table(
     expansions; generated; budget spent). Node 0 is the start."""
     M = eff.shape[0]
     per_cell = 1.0 / grid  # multiplications: the cells are this kernel's own
+    sc = np.array([eps, span, action_cost, max_step, slack, tie])
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
     r2, fa, hg = np.empty(M), np.empty(M), np.zeros(M)
     okm, first = np.ones(M, np.bool_), np.empty(paths.shape[0], np.int64)  # obstacle test
@@ -274,7 +279,8 @@ def astar_table(
     closed, closed_f = np.empty((n_max, d_max + 1)), np.empty((n_max, d_max + 1))
     n_cells = 0
 
-    d0 = np.sqrt(np.sum((p0 - goal) ** 2))
+    z0 = max(0.0, abs(p0[2] - goal[2]) - span)
+    d0 = np.sqrt((p0[0] - goal[0]) ** 2 + (p0[1] - goal[1]) ** 2 + z0 * z0)
     best_dist, best_depth, best_parent, best_row = d0, 0, -1, -1
     expansions, generated = 0, 0
     found_parent, found_row, found_g, found_dist = -1, -1, 0.0, 0.0
@@ -313,8 +319,7 @@ def astar_table(
         expansions += 1
         generated += _successor_f(
             fa, r2, hg, okm, first, px, py, pz, gi, d, ex, ey, ez, cost, low, high, goal, fac,
-            fac_eps, ae, paths, row_a, row_t, boxes, eps, action_cost, d_max, max_step, slack,
-            tie,
+            fac_eps, ae, paths, row_a, row_t, boxes, sc, d_max,
         )  # fmt: skip
         # the _HEAD successors of lowest (f, row) into the expansion's head, and the closest
         hfe = head_f[e]
@@ -343,14 +348,14 @@ def astar_table(
                 _successor_f(
                     fa, r2, hg, okm, first, pos[e, 0], pos[e, 1], pos[e, 2], g[e], depth[e], ex,
                     ey, ez, cost, low, high, goal, fac, fac_eps, ae, paths, row_a, row_t, boxes,
-                    eps, action_cost, d_max, max_step, slack, tie,
+                    sc, d_max,
                 )  # fmt: skip
                 k = _head(fa, r2, head_f[e], head_j[e], last_f, last_m)[0]
                 head_n[e], head_at[e], rest[e] = k, 0, rest[e] - k
             if head_at[e] < head_n[e]:  # the expansion's next successor takes its place
                 _push(hf, hb, size, head_f[e, head_at[e]], e)
                 size += 1
-            dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
+            dx, dy, dz = x - goal[0], y - goal[1], max(0.0, abs(z - goal[2]) - span)
             dm = np.sqrt(dx * dx + dy * dy + dz * dz)
             gm, dd = g[e] + cost[m], depth[e] + 1
             if dm <= eps:

@@ -30,6 +30,8 @@ class PlanParams:
     bounds_x: tuple[float, float] = (0.25, 1.15)
     bounds_y: tuple[float, float] = (-0.55, 0.55)
     bounds_z: tuple[float, float] = (-0.05, 0.6)
+    # the goal is the vertical segment goal ± (0, 0, goal_span) (m) grown by epsilon; 0: a ball
+    goal_span: float = 0.0
     # boxes (x0, y0, z0, x1, y1, z1) that the object's predicted path may not enter: a
     # transition (z_a, t) is refused when any of library[z_a, :t] from its node lies inside one
     obstacles: tuple[tuple[float, float, float, float, float, float], ...] = ()
@@ -43,6 +45,7 @@ class PlanParams:
             "grid > 0": self.grid > 0,
             "min_t >= 1": self.min_t >= 1,
             "gauge_facets >= 0": self.gauge_facets >= 0,
+            "goal_span >= 0": self.goal_span >= 0,
         }
         for name in ("bounds_x", "bounds_y", "bounds_z"):
             lo, hi = getattr(self, name)
@@ -93,7 +96,7 @@ class PlanResult:
     steps: list[tuple[int, int]]
     positions: np.ndarray
     reached: bool
-    distance: float  # ||positions[-1] - goal|| (m)
+    distance: float  # from positions[-1] to the goal (its segment when goal_span > 0), m
     cost: float  # sum over steps of ||Δp|| + action_cost
     expansions: int
     message: str
@@ -128,6 +131,14 @@ class Transitions:
     def facet_norms(self) -> np.ndarray:
         """|a| [F] of the facets."""
         return np.sqrt((self.facets * self.facets).sum(axis=1))
+
+
+def goal_distance(diff: np.ndarray, span: float) -> np.ndarray:
+    """Distance of points to the goal segment from their offsets to its centre diff [3, ...]:
+    the Euclidean norm with |dz| shortened by `span`, summed in the order the compiled kernel
+    uses."""
+    dz = np.maximum(0.0, np.abs(diff[2]) - span)
+    return np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + dz * dz)
 
 
 def check_library(library: Any) -> np.ndarray:
@@ -267,14 +278,16 @@ def search_facets(
     tr: Transitions, p0: np.ndarray, goal: np.ndarray, params: PlanParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """The params.gauge_facets facets of tr (a [K, 3]) that bound the start's cost to the goal
-    ball most, and epsilon * |a| [K]: the search's heuristic is the larger of the distance bound
-    and max_k a_k · (goal - p) - epsilon |a_k| (the cheapest point of the goal ball, for each
-    facet), or max(0, ...). A fixed set of facets per search keeps that a function of p alone,
-    and it is consistent: one move e_m changes it by at most max_k a_k · e_m <= cost_m."""
+    region most, and epsilon |a| + goal_span |a_z| [K]: the search's heuristic is the larger of
+    the distance bound and max_k a_k · (goal - p) - epsilon |a_k| - goal_span |a_k,z| (the
+    cheapest point of the goal region, for each facet), or max(0, ...). A fixed set of facets
+    per search keeps that a function of p alone, and it is consistent: one move e_m changes it by
+    at most max_k a_k · e_m <= cost_m."""
     a = tr.facets
     if len(a) == 0 or params.gauge_facets == 0:
         return np.zeros((0, 3)), np.zeros(0)
-    a_eps = params.epsilon * tr.facet_norms
+    # the goal region's cheapest point along a: the ball's epsilon and the segment's span
+    a_eps = params.epsilon * tr.facet_norms + params.goal_span * np.abs(a[:, 2])
     if len(a) <= params.gauge_facets:
         return a, a_eps
     d = goal - p0
