@@ -117,7 +117,10 @@ class IkController:
         import jax.numpy as jnp
 
         z_a = np.atleast_1d(np.asarray(z_a, int))
-        p0 = np.broadcast_to(np.asarray(p0, np.float32), (len(z_a), 3))
+        n = len(z_a)
+        pad = (1 << max(n - 1, 0).bit_length()) - n  # batches in powers of two: few compiles
+        z_a = np.pad(z_a, (0, pad), mode="edge")
+        p0 = np.pad(np.broadcast_to(np.asarray(p0, np.float32), (n, 3)), ((0, pad), (0, 0)), "edge")
         t = self.table
         ctrl = _trajectories(self.sim)(
             jnp.asarray(p0),
@@ -126,4 +129,4 @@ class IkController:
             jnp.asarray(t.direction[z_a], jnp.float32),
             jnp.asarray(t.lift[z_a], jnp.float32),
         )
-        return np.asarray(ctrl, np.float32)
+        return np.asarray(ctrl, np.float32)[:n]

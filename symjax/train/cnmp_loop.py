@@ -94,16 +94,28 @@ class Controller:
         return nnx.merge(self.graphdef, self.params, self.rest)
 
     def generate(self, gamma, theta0_raw) -> tuple[np.ndarray, np.ndarray]:
-        """gamma [..., G], theta0_raw [..., 7] -> (mean [..., T, 7], std [..., T, 7]) raw units."""
+        """gamma [..., G], theta0_raw [..., 7] -> (mean [..., T, 7], std [..., T, 7]) raw units.
+        Batches run padded to a power of two, so that a few compiled sizes serve every call."""
+        gamma, theta0 = np.asarray(gamma, np.float32), np.asarray(theta0_raw, np.float32)
+        batch = np.broadcast_shapes(gamma.shape[:-1], theta0.shape[:-1])
+        g = np.broadcast_to(gamma, batch + gamma.shape[-1:]).reshape(-1, gamma.shape[-1])
+        th = np.broadcast_to(theta0, batch + (N_JOINTS,)).reshape(-1, N_JOINTS)
+        n = len(g)
+        if n == 0:
+            empty = np.zeros(batch + (self.T, N_JOINTS), np.float32)
+            return empty, empty
+        pad = ((0, (1 << max(n - 1, 0).bit_length()) - n), (0, 0))
         mean, std = _generate(
             self.graphdef,
             self.params,
             self.rest,
-            jnp.asarray(gamma),
-            jnp.asarray(self.norm.standardise(theta0_raw)),
+            jnp.asarray(np.pad(g, pad, mode="edge")),
+            jnp.asarray(self.norm.standardise(np.pad(th, pad, mode="edge"))),
             self.T,
         )
-        return self.norm.raw(mean), np.asarray(std) * self.norm.std
+        shape = batch + (self.T, N_JOINTS)
+        mean, std = np.asarray(mean)[:n].reshape(shape), np.asarray(std)[:n].reshape(shape)
+        return self.norm.raw(mean), std * self.norm.std
 
     def trajectory(self, z_o, z_a, p0, theta0_raw) -> np.ndarray:
         """Mean joint trajectory [..., T, 7] (rad, gripper m) for object symbol z_o and action
