@@ -14,10 +14,10 @@ from symjax.config import Config, get_config
 
 def _errors() -> tuple[type[Exception], ...]:
     from symjax.data.dataset import DatasetError
-    from symjax.reproduce import StageError
     from symjax.sim.backends import BackendError
     from symjax.sim.objects import ObjectError
     from symjax.sim.scene import SceneError
+    from symjax.stages.reproduce import StageError
     from symjax.train.loop import TrainingError
 
     return (
@@ -65,7 +65,8 @@ def cmd_collect(args, cfg: Config) -> None:
 
 
 def cmd_train(args, cfg: Config) -> None:
-    from experiments.table1_effect_error import PAPER_CM, main
+    from symjax.stages.paper import EFFECT_ERROR_CM
+    from symjax.stages.table1 import main
 
     res = main(
         cfg, args.data, args.out, variants=args.variant, seeds=args.seeds, progress=not args.quiet
@@ -75,7 +76,7 @@ def cmd_train(args, cfg: Config) -> None:
         f"seeds {res['seeds']}:"
     )
     for v, r in res["effect_error_cm"].items():
-        paper = PAPER_CM[v]
+        paper = EFFECT_ERROR_CM[v]
         print(
             f"  {v:<16} {r['mean']:.3f} +- {r['std']:.3f}   "
             f"(paper {paper[0]:.2f} +- {paper[1]:.3f})"
@@ -85,7 +86,7 @@ def cmd_train(args, cfg: Config) -> None:
 
 
 def cmd_cnmp(args, cfg: Config) -> None:
-    from experiments.cnmp_eval import main
+    from symjax.stages.cnmp import main
 
     res = main(
         cfg,
@@ -104,8 +105,8 @@ def cmd_cnmp(args, cfg: Config) -> None:
 
 
 def cmd_plan(args, cfg: Config) -> None:
-    from symjax.agent import train_agent
-    from symjax.run_tasks import object_symbol, run_task
+    from symjax.act.agent import train_agent
+    from symjax.act.run_tasks import object_symbol, run_task
     from symjax.sim.objects import resolve_object
 
     obj = resolve_object(args.object)  # unknown names fail before any training
@@ -140,7 +141,7 @@ def cmd_render(args, cfg: Config) -> None:
     if gl_available() is None:  # before mujoco is imported, so MUJOCO_GL can still be chosen
         print(no_gl_notice())
         return
-    from symjax.agent import train_agent
+    from symjax.act.agent import train_agent
     from symjax.render import render_videos
     from symjax.sim.objects import resolve_object
 
@@ -151,7 +152,7 @@ def cmd_render(args, cfg: Config) -> None:
 
 
 def cmd_fewshot(args, cfg: Config) -> None:
-    from symjax.agent import train_agent
+    from symjax.act.agent import train_agent
     from symjax.fewshot import categorise
     from symjax.sim.objects import resolve_object
 
@@ -175,7 +176,7 @@ def cmd_fewshot(args, cfg: Config) -> None:
 
 
 def cmd_baseline(args, cfg: Config) -> None:
-    from experiments.baseline_dp import METHOD, main
+    from symjax.stages.baseline import METHOD, main
 
     res = main(
         cfg, args.data, args.out, args.task_objects, cfg.collect.backend, progress=not args.quiet
@@ -190,10 +191,20 @@ def cmd_baseline(args, cfg: Config) -> None:
 
 
 def cmd_reproduce(args, cfg: Config) -> None:
-    from symjax.reproduce import reproduce
+    from symjax.stages.reproduce import reproduce
 
     res = reproduce(cfg, args.out, cfg.collect.backend, args.stages, progress=not args.quiet)
     print(f"total {res.get('timing_s', {}).get('total', 0):.0f} s over all finished stages")
+
+
+def cmd_check(args, cfg: Config) -> int:
+    from symjax.stages.check import main as check
+
+    found = check(args.results, full=not args.partial, acts=args.acts)
+    for line in found:
+        print(f"results check: {line}", file=sys.stderr)
+    print(f"{args.results}: {'ok' if not found else f'{len(found)} problem(s)'}")
+    return 1 if found else 0
 
 
 def cmd_bench(args, cfg: Config) -> None:
@@ -322,6 +333,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.set_defaults(func=cmd_reproduce)
 
+    ck = sub.add_parser("check", help="check a reproduce run's results.json (exit 1 on problems)")
+    ck.add_argument("results", help="path of a results.json written by `symjax reproduce`")
+    ck.add_argument("--acts", action="store_true", help="also check that its agent reaches goals")
+    ck.add_argument("--partial", action="store_true", help="not every stage ran: no missing keys")
+    ck.set_defaults(func=cmd_check, preset="quick", out=None, out_template=None, quiet=True)
+
     b = sub.add_parser(
         "bench", help="measure speed on this machine -> results/bench/<machine>.json"
     )
@@ -363,15 +380,15 @@ def main(argv: list[str] | None = None) -> int:
     use_compilation_cache()
     parser = build_parser()
     args, overrides = parser.parse_known_args(argv)
-    if args.out is None:
+    if args.out is None and args.out_template is not None:
         args.out = args.out_template.format(preset=args.preset)
     bad = [o for o in overrides if o.startswith("--") and "." not in o.split("=")[0]]
     if bad:
         parser.error(f"unrecognised arguments: {' '.join(bad)}")
     try:
         cfg = resolve_config(args, overrides)
-        args.func(args, cfg)
-        if args.command not in ("bench", "reproduce"):  # reproduce writes its resolved config
+        code = args.func(args, cfg)
+        if args.command not in ("bench", "reproduce", "check"):  # reproduce writes its own
             _save_config(cfg, Path(args.out), "config.json")
     except _errors() as exc:
         print(f"symjax {args.command}: error: {exc}", file=sys.stderr)
@@ -382,7 +399,7 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
-    return 0
+    return code or 0
 
 
 if __name__ == "__main__":

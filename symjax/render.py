@@ -195,7 +195,7 @@ def render_videos(
 ) -> list[Path]:
     """k seeded tests of every task on every object, each replayed into
     out_dir/videos/<object>_task<task>_<i>.gif. Without OpenGL: prints one notice, returns []."""
-    from symjax.run_tasks import object_symbol, run_task
+    from symjax.act.run_tasks import object_symbol, run_task
     from symjax.sim.objects import resolve_object
     from symjax.sim.scene import build_scene
 

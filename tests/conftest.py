@@ -27,7 +27,7 @@ def debug_run(tmp_path_factory, debug_cfg):
     in root/t2, shared by the planning, few-shot and bench tests (later users resume it)."""
     import dataclasses
 
-    from symjax.agent import train_agent
+    from symjax.act.agent import train_agent
     from symjax.data.collect import collect
 
     cfg = dataclasses.replace(

@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 
-from symjax.execute import execute, needs_replan
+from symjax.act.execute import execute, needs_replan
 from symjax.library import EffectLibrary
 from symjax.sim.backends import Rollout
 from symjax.sim.scene import build_scene
@@ -49,7 +49,7 @@ def test_drift_above_delta_triggers_a_replan(debug_cfg):
 
 
 def test_task1_episode_end_to_end_cpu(debug_run):
-    from symjax.run_tasks import object_symbol, run_task
+    from symjax.act.run_tasks import object_symbol, run_task
 
     cfg, _, _, agent = debug_run  # the shared debug dataset and agent (tests/conftest.py)
     tr = agent.trained

@@ -10,7 +10,7 @@ def setup(debug_run):
 
 
 def test_table2_end_to_end(setup):
-    from experiments.table2_planning import main
+    from symjax.stages.table2 import main
 
     cfg, root = setup
     res = main(cfg, root / "ds", root / "t2", backend="cpu", progress=False)
@@ -23,7 +23,7 @@ def test_table2_end_to_end(setup):
 
 
 def test_cnmp_experiment(setup):
-    from experiments.cnmp_eval import main
+    from symjax.stages.cnmp import main
 
     cfg, root = setup
     res = main(cfg, root / "ds", root / "t2", backend="cpu", progress=False)  # reuses the agent
@@ -58,7 +58,7 @@ def test_cli_plan(setup, capsys):
 
 @pytest.mark.slow  # ~25 s: trains two more agents; table2 covers the same machinery
 def test_bit_ablation_end_to_end(setup):
-    from experiments.fig_bit_ablation import main
+    from symjax.stages.ablation import main
 
     cfg, root = setup
     res = main(cfg, root / "ds", root / "abl", backend="cpu", bits=(4, 5), progress=False)

@@ -70,7 +70,7 @@ def test_user_object_file_end_to_end(trained_setup, tmp_path, capsys):
 
 
 def test_table3_end_to_end(trained_setup):
-    from experiments.table3_fewshot import main
+    from symjax.stages.table3 import main
 
     cfg, root, _, _ = trained_setup
     res = main(cfg, root / "ds", root / "t2", backend="cpu", progress=False)
@@ -86,7 +86,7 @@ def test_table3_end_to_end(trained_setup):
 
 
 def test_significance_tests():
-    from experiments._stats import mcnemar_pvalue, paired_t_pvalue
+    from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
 
     rng = np.random.default_rng(0)
     a = rng.normal(5, 1, 100)

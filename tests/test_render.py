@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from symjax.execute import execute
+from symjax.act.execute import execute
 from symjax.library import EffectLibrary
 from symjax.render import gl_available, render_episode, replay
 from symjax.sim.backends import CpuEngine, Rollout

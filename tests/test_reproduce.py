@@ -48,7 +48,7 @@ def test_console_script_resumes_the_same_command_and_refuses_another_config(tmp_
 
 
 def test_stages_resume_and_refuse_other_configs(debug_cfg, tmp_path, capsys):
-    from symjax.reproduce import StageError, reproduce
+    from symjax.stages.reproduce import StageError, reproduce
 
     cfg = dataclasses.replace(
         debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
@@ -98,7 +98,7 @@ def _results():
 
 
 def test_results_checker_accepts_the_schema_and_names_each_problem():
-    from experiments.check_results import problems
+    from symjax.stages.check import problems
 
     good = _results()
     assert problems(good) == []
@@ -114,7 +114,7 @@ def test_results_checker_accepts_the_schema_and_names_each_problem():
 
 
 def test_report_shows_paper_numbers_beside_ours():
-    from experiments.report import render_report
+    from symjax.stages.report import render_report
 
     md = render_report(_results(), None, None, {"fewshot": {"torus": {}}})
     assert "| ours | 1.70 ± 0.036 | 4.00 ± 0.50 (n=2) |" in md

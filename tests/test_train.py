@@ -79,7 +79,7 @@ def test_nan_loss_stops_with_the_step_named(ds_dir, debug_cfg, tmp_path):
 
 
 def test_table1_end_to_end_on_debug(ds_dir, debug_cfg, tmp_path):
-    from experiments.table1_effect_error import main
+    from symjax.stages.table1 import main
 
     res = main(debug_cfg, ds_dir, tmp_path / "t1", progress=False)
     assert set(res["effect_error_cm"]) == {"ours", "single_stage", "fully_connected"}

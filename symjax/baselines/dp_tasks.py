@@ -9,7 +9,7 @@ object's measured position, that position p_0, and the intermediate goal 1/(n - 
 along the straight line from it to the goal in xy (the object's current height for intermediate
 goals; the final execution gets the goal itself). Every sampled trajectory is clipped to the
 actuators' control range and run in full (t = T) followed by the same epilogue the planner's
-partial executions get; between executions the arm is put back home, as in symjax.execute.
+partial executions get; between executions the arm is put back home, as in symjax.act.execute.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import dataclasses
 import jax
 import numpy as np
 
+from symjax.act.execute import _partial_fn
 from symjax.config import Config
-from symjax.execute import _partial_fn
 from symjax.sim.depth import depth_images
 from symjax.sim.scene import HOME_CTRL, Scene
 
@@ -97,10 +97,10 @@ def dp_execute(
 def run_dp_task(
     cfg: Config, task: int, obj: str, policy, n: int, seed: int, backend: str = "auto"
 ) -> dict:
-    """n seeded tests of `task` on `obj` (the same tests as symjax.run_tasks.run_task for this
+    """n seeded tests of `task` on `obj` (the same tests as symjax.act.run_tasks.run_task for this
     seed) with the Diffusion Policy. Task 1 -> errors_cm [n]; Task 2 -> success [n] bool; also the
     episodes, the tests and the executions per test."""
-    from symjax.run_tasks import run_episodes
+    from symjax.act.run_tasks import run_episodes
 
     key = jax.random.fold_in(jax.random.key(cfg.dp.seed), 1000 * task + seed)
 

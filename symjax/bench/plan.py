@@ -23,7 +23,7 @@ def resolve_agent(
     for d in (run, run / "agent"):
         if (d / "library.npz").exists():
             return d
-    from symjax.agent import train_agent
+    from symjax.act.agent import train_agent
 
     data = Path(data) if data else Path("data") / cfg.preset
     if not (data / "manifest.json").exists():
@@ -109,8 +109,8 @@ def _stats(wall: list[float], cpu: list[float], results: list) -> dict:
 
 def plan_cases(cfg: Config, z_o_of: dict[str, list[int]]) -> list[tuple]:
     """(task, object, z_o, start [3], goal [3]) of run 0's tests of every task object."""
+    from symjax.act.tasks import task1_tests, task2_tests
     from symjax.sim.scene import build_scene
-    from symjax.tasks import task1_tests, task2_tests
 
     cases = []
     for obj, z_os in z_o_of.items():
@@ -131,7 +131,7 @@ def time_planners(
     (`planning.naive`, `decoder` a DecoderEffects, on the numpy search, the only one that can
     call a model) on `naive_tests` cases spread over them, against both library engines on the
     same cases."""
-    from symjax.execute import safe_plan
+    from symjax.act.execute import safe_plan
     from symjax.planning import astar
     from symjax.planning.astar import PlanParams
     from symjax.planning.naive import naive_plan
@@ -241,8 +241,8 @@ def bench_plan(
     """Planner latency on the agent's library over the tests of `cfg` (its task objects,
     tests_per_object, run 0). Object symbols come from the agent's effect network; without it
     every object symbol with support is planned for, and the naive planner is not run."""
+    from symjax.act.run_tasks import object_symbol
     from symjax.planning.naive import DecoderEffects
-    from symjax.run_tasks import object_symbol
 
     agent_dir = resolve_agent(cfg, agent, data, progress)
     library = EffectLibrary.load(agent_dir / "library.npz")

@@ -4,12 +4,11 @@ seeded tests, planner, execution loop and success rule as Table II.
 Per seen object, two rows to set beside the agent's own (Table II: the decoder's library executed
 by the CNMP):
   ik      the decoder's library, each action symbol executed by exact IK as the exploration
-          primitive its training interactions had (symjax.oracle.IkController): what the CNMP costs
+          primitive its training interactions had (`IkController`): what the CNMP costs
   oracle  a library of the recorded interactions' mean effects per primitive x direction sector x
-          lift band (symjax.oracle.data_library), executed by exact IK: what planning over
-          averaged effects can reach at all
-Run: python -m experiments.oracle_ceiling --preset quick --data runs/quick/data
-  --out runs/quick/plan --train-dir runs/quick/train
+          lift band (`data_library`), executed by exact IK: what planning over averaged effects
+          can reach at all
+Stage `oracle` of `symjax reproduce` (writes plan/oracle_results.json).
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ METHODS = ("ik", "oracle")
 def oracle_agents(cfg: Config, ds, agent) -> dict:
     """{"ik": (library, table), "oracle": (library, table)}: the libraries the two oracle rows plan
     over and what their action symbols stand for."""
-    from symjax.oracle import data_library, symbol_table
+    from symjax.act.oracle import data_library, symbol_table
     from symjax.train.evaluate import symbols
 
     rows = agent.trained.splits.train
@@ -51,11 +50,11 @@ def main(
     progress: bool = True,
     train_dir: str | Path | None = None,
 ) -> dict:
-    from experiments._stats import summary
-    from symjax.agent import train_agent
-    from symjax.oracle import IkController
-    from symjax.run_tasks import object_symbol, run_tests
+    from symjax.act.agent import train_agent
+    from symjax.act.oracle import IkController
+    from symjax.act.run_tasks import object_symbol, run_tests
     from symjax.sim.scene import build_scene
+    from symjax.stages.stats import summary
 
     out = Path(out)
     ds, agent = train_agent(cfg, data, out, progress, train_dir)
@@ -92,10 +91,3 @@ def main(
     }
     (out / "oracle_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res
-
-
-if __name__ == "__main__":
-    from experiments._cli import experiment_args
-
-    cfg, a = experiment_args(__doc__)
-    main(cfg, a.data, a.out, a.backend, train_dir=getattr(a, "train_dir", None))

@@ -1,8 +1,7 @@
 """Table I: position-effect prediction error (cm) of ours / single-stage / fully-connected, seeds x
 variants, paired t-tests; symbol statistics; the learned-effects figure for the cube.
 
-Run: symjax train --preset paper --data data/paper --out runs/paper/train   (then this script is
-what `train` calls), or python -m experiments.table1_effect_error --preset debug --data D --out O.
+Stage `train` of `symjax reproduce`, or `symjax train`.
 Paper: ours 1.70 +- 0.036, single-stage 1.77 +- 0.041, fully-connected 1.82 +- 0.058 cm.
 """
 
@@ -15,8 +14,7 @@ import numpy as np
 
 from symjax.config import Config
 from symjax.data.dataset import load_dataset
-
-PAPER_CM = {"ours": (1.70, 0.036), "single_stage": (1.77, 0.041), "fully_connected": (1.82, 0.058)}
+from symjax.stages.paper import EFFECT_ERROR_CM
 
 
 def summarise(errors: dict[str, np.ndarray]) -> tuple[dict, dict]:
@@ -126,7 +124,7 @@ def main(
         "preset": cfg.preset,
         "effect_error_cm": table,
         "effect_error_pvalues": pvalues,
-        "paper_effect_error_cm": PAPER_CM,
+        "paper_effect_error_cm": EFFECT_ERROR_CM,
         "symbols": sym,
         "figures": figures,
         "test_rows": int(len(trained[variants[0]].splits.test)),
@@ -162,11 +160,3 @@ def merge(parts: list[dict]) -> dict:
         "symbols": sym,
         "figures": figures,
     }
-
-
-if __name__ == "__main__":
-    from experiments._cli import experiment_args
-
-    cfg, a = experiment_args(__doc__)
-    r = main(cfg, a.data, a.out)  # training only: no physics backend
-    print(json.dumps(r["effect_error_cm"], indent=1))

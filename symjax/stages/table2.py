@@ -2,7 +2,7 @@
 paper's numbers. Trains (or resumes) the `ours` effect network, its library and CNMP, then plans
 and executes every test on the physics backend.
 
-Run: python -m experiments.table2_planning --preset quick --data data/quick --out runs/quick/plan
+Stage `tasks` of `symjax reproduce`.
 Paper (ours): Task 1 error cube 4.49, block_x 4.78, block_y 5.82, block_z 5.17 cm;
 Task 2 success cube 55, block_x 40, block_y 45, block_z 70 %.
 """
@@ -15,11 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from symjax.config import Config
-
-PAPER_TASK1_CM = {"cube": 4.49, "block_x": 4.78, "block_y": 5.82, "block_z": 5.17}
-PAPER_TASK2_PCT = {"cube": 55.33, "block_x": 39.67, "block_y": 45.0, "block_z": 69.67}
-PAPER_DP_TASK1_CM = {"cube": 5.09, "block_x": 6.50, "block_y": 7.99, "block_z": 7.05}
-PAPER_DP_TASK2_PCT = {"cube": 37.67, "block_x": 17.33, "block_y": 19.67, "block_z": 18.33}
+from symjax.stages import paper
+from symjax.stages.paper import table
 
 
 def main(
@@ -30,9 +27,9 @@ def main(
     progress: bool = True,
     train_dir: str | Path | None = None,
 ) -> dict:
-    from experiments._stats import summary
-    from symjax.agent import train_agent
-    from symjax.run_tasks import object_symbol, run_tests
+    from symjax.act.agent import train_agent
+    from symjax.act.run_tasks import object_symbol, run_tests
+    from symjax.stages.stats import summary
 
     out = Path(out)
     ds, agent = train_agent(cfg, data, out, progress, train_dir)
@@ -59,11 +56,11 @@ def main(
         "task1_error_cm": t1,
         "task2_success_pct": t2,
         "paper": {
-            "task1_error_cm": PAPER_TASK1_CM,
-            "task2_success_pct": PAPER_TASK2_PCT,
+            "task1_error_cm": table(paper.TASK1_CM["ours"], paper.SEEN),
+            "task2_success_pct": table(paper.TASK2_PCT["ours"], paper.SEEN),
             "diffusion_policy": {
-                "task1_error_cm": PAPER_DP_TASK1_CM,
-                "task2_success_pct": PAPER_DP_TASK2_PCT,
+                "task1_error_cm": table(paper.TASK1_CM["diffusion_policy"], paper.SEEN),
+                "task2_success_pct": table(paper.TASK2_PCT["diffusion_policy"], paper.SEEN),
             },
         },
         "tests_per_object": cfg.plan.tests_per_object,
@@ -79,15 +76,3 @@ def main(
     }
     (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res
-
-
-if __name__ == "__main__":
-    from experiments._cli import experiment_args
-
-    cfg, a = experiment_args(__doc__)
-    r = main(cfg, a.data, a.out, a.backend)
-    for obj in r["task1_error_cm"]:
-        print(
-            f"{obj:<10} task1 {r['task1_error_cm'][obj]['ours']['mean']:6.2f} cm   "
-            f"task2 {r['task2_success_pct'][obj]['ours']['mean']:5.1f} %"
-        )

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from symjax.act.execute import execute
+from symjax.act.tasks import task1_tests, task2_tests, task_params
 from symjax.config import Config
-from symjax.execute import execute
 from symjax.sim.backends import make_engine
 from symjax.sim.scene import build_scene
-from symjax.tasks import task1_tests, task2_tests, task_params
 
 
 def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
@@ -26,7 +26,7 @@ def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: s
     run_batch(scene, engine, qpos [B, nq], tests, rows [B], batch_index) -> episodes with `.final`
     (rows: the batch's indices into `tests`, whose goals it is to reach).
     -> {task, object, episodes, tests, errors_cm [n] (Task 1) | success [n] bool (Task 2)}."""
-    from symjax.tasks import stacked
+    from symjax.act.tasks import stacked
 
     rest_z = build_scene(obj).rest_z
     tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)

@@ -1,7 +1,6 @@
 """The action-bit ablation: s_a in {4, 5, 6}, Task 1 error per object and planning time (figure).
 
-Run: python -m experiments.fig_bit_ablation --preset quick --data data/quick
-         --out runs/quick/ablation
+Stage `ablation` of `symjax reproduce` (writes ablation/ under the run).
 Each s_a trains its own `ours` network (first seed), library and CNMP, then runs Task 1.
 """
 
@@ -29,8 +28,8 @@ def main(
     reuse: dict | None = None,
 ) -> dict:
     """reuse: {s_a: Agent} already trained with this config except s_a (e.g. the main agent)."""
-    from symjax.agent import build_agent
-    from symjax.run_tasks import object_symbol, run_tests
+    from symjax.act.agent import build_agent
+    from symjax.act.run_tasks import object_symbol, run_tests
     from symjax.train.loop import train_variant
 
     out = Path(out)
@@ -98,10 +97,3 @@ def _figure(res: dict, out: Path) -> str | None:
     fig.savefig(out / "bit_ablation.png", dpi=110)
     plt.close(fig)
     return "bit_ablation.png"
-
-
-if __name__ == "__main__":
-    from experiments._cli import experiment_args
-
-    cfg, a = experiment_args(__doc__)
-    print(json.dumps(main(cfg, a.data, a.out, a.backend)["bit_ablation"], indent=1))

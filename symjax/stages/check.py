@@ -1,14 +1,13 @@
 """Check a `symjax reproduce` results.json against DESIGN.md's schema: keys, types, value ranges.
 
-Run: python -m experiments.check_results results/quick/results.json [--acts]   (exit 1 listing
-problems; --acts also checks that the run's agent reaches its goals)
+`symjax check RESULTS [--acts]` exits 1 listing the problems; --acts also checks that the run's
+agent reaches its goals.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 REQUIRED = ("schema_version", "preset", "backend", "device", "timing_s")
@@ -99,13 +98,12 @@ def acting_problems(res: dict) -> list[str]:
 
 
 def main(path: str | Path, full: bool = True, acts: bool = False) -> list[str]:
-    res = json.loads(Path(path).read_text())
+    """Every problem of the results file at `path` (ValueError when it is missing or no JSON)."""
+    try:
+        res = json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise ValueError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not JSON ({exc})") from None
     return problems(res, full) + (acting_problems(res) if acts else [])
 
-
-if __name__ == "__main__":
-    found = main(sys.argv[1], acts="--acts" in sys.argv[2:])
-    for line in found:
-        print(f"results check: {line}", file=sys.stderr)
-    print(f"{sys.argv[1]}: {'ok' if not found else f'{len(found)} problem(s)'}")
-    sys.exit(1 if found else 0)

@@ -2,11 +2,9 @@
 data, then run Task 1 (reposition) and Task 2 (stack) on the preset's task objects and any others
 given, on the same seeded tests as `ours` (run r uses test seed r).
 
-Run: python -m experiments.baseline_dp --preset quick --data data/quick --out runs/quick/dp
-(or `symjax baseline dp ...`). Writes out/dp/ (checkpoint, norm, metrics) and out/results.json
-with task1_error_cm / task2_success_pct entries {"<object>": {"diffusion_policy": {...}}}, merged
-into an existing results.json. Paper (DP): Task 1 error cube 5.09, block_x 6.50, block_y 7.99,
-block_z 7.05 cm; Task 2 success cube 37.7, block_x 17.3, block_y 19.7, block_z 18.3 %.
+Stage `baseline` of `symjax reproduce`, or `symjax baseline dp`. Writes out/dp/ (checkpoint,
+norm, metrics) and out/results.json with task1_error_cm / task2_success_pct entries
+{"<object>": {"diffusion_policy": {...}}}, merged into an existing results.json.
 """
 
 from __future__ import annotations
@@ -16,15 +14,8 @@ import time
 from pathlib import Path
 
 from symjax.config import Config
+from symjax.stages import paper
 
-PAPER_TASK1_CM = {
-    "cube": 5.09, "block_x": 6.50, "block_y": 7.99, "block_z": 7.05,
-    "wide_block": 5.28, "torus": 5.57, "u_block": 6.32, "t_block": 6.84, "cylinder": 6.96,
-}  # fmt: skip
-PAPER_TASK2_PCT = {
-    "cube": 37.67, "block_x": 17.33, "block_y": 19.67, "block_z": 18.33,
-    "wide_block": 38.67, "torus": 53.67, "u_block": 27.0, "t_block": 16.0, "cylinder": 41.67,
-}  # fmt: skip
 METHOD = "diffusion_policy"
 
 
@@ -38,11 +29,11 @@ def main(
 ) -> dict:
     """-> results dict (also written to out/results.json). objects: names or MJCF paths added to
     cfg.plan.task_objects."""
-    from experiments._stats import summary
     from symjax.baselines.dp_tasks import run_dp_task
     from symjax.baselines.dp_train import train_dp
     from symjax.data.dataset import load_dataset
     from symjax.sim.objects import resolve_object
+    from symjax.stages.stats import summary
 
     out = Path(out)
     todo = list(dict.fromkeys(list(cfg.plan.task_objects) + list(objects or [])))
@@ -83,7 +74,10 @@ def main(
         res = _merge(out / "results.json", cfg, t1, t2)
         res["per_test"] = per_test
         res["diffusion_policy"] = {
-            "paper": {"task1_error_cm": PAPER_TASK1_CM, "task2_success_pct": PAPER_TASK2_PCT},
+            "paper": {
+                "task1_error_cm": paper.TASK1_CM[METHOD],
+                "task2_success_pct": paper.TASK2_PCT[METHOD],
+            },
             "tests_per_object": cfg.plan.tests_per_object,
             "runs": cfg.plan.runs,
             "epochs": cfg.dp.epochs,
@@ -109,16 +103,3 @@ def _merge(path: Path, cfg: Config, t1: dict, t2: dict) -> dict:
         for obj, entry in new.items():
             table.setdefault(obj, {}).update(entry)
     return res
-
-
-if __name__ == "__main__":
-    from experiments._cli import experiment_args
-
-    cfg, a = experiment_args(__doc__)
-    r = main(cfg, a.data, a.out, backend=a.backend)
-    for obj in r["task1_error_cm"]:
-        e = r["task1_error_cm"][obj][METHOD]["mean"]
-        s = r["task2_success_pct"][obj][METHOD]["mean"]
-        print(
-            f"{obj:<10} DP task1 {e:6.2f} cm   task2 {s:5.1f} %   (paper {PAPER_TASK1_CM.get(obj)})"
-        )

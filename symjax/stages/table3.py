@@ -2,7 +2,7 @@
 effect matching (ours) or by the object encoder on their depth image (visual), then Task 1 / Task 2
 with the assigned symbol, the same library and the same CNMP (no retraining).
 
-Run: python -m experiments.table3_fewshot --preset quick --data data/quick --out runs/quick/plan
+Stage `fewshot` of `symjax reproduce`.
 Paper (ours, Task 1 cm / Task 2 %): wide_block 4.83 / 44.3, torus 4.45 / 56.3, u_block 4.76 / 45.0,
 t_block 5.87 / 31.3, cylinder 5.02 / 43.0; effect matching assigns torus -> cube and
 t_block -> block_x, the encoder torus -> ball and t_block -> block_y.
@@ -16,25 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from symjax.config import Config
-
-PAPER_TASK1_CM = {
-    "wide_block": {"ours": 4.83, "diffusion_policy": 5.28},
-    "torus": {"ours": 4.45, "diffusion_policy": 5.57},
-    "u_block": {"ours": 4.76, "diffusion_policy": 6.32},
-    "t_block": {"ours": 5.87, "diffusion_policy": 6.84},
-    "cylinder": {"ours": 5.02, "diffusion_policy": 6.96},
-}
-PAPER_TASK2_PCT = {
-    "wide_block": {"ours": 44.33, "diffusion_policy": 38.67},
-    "torus": {"ours": 56.33, "diffusion_policy": 53.67},
-    "u_block": {"ours": 45.0, "diffusion_policy": 27.0},
-    "t_block": {"ours": 31.33, "diffusion_policy": 16.0},
-    "cylinder": {"ours": 43.0, "diffusion_policy": 41.67},
-}
-PAPER_FEWSHOT = {
-    "torus": {"nearest_seen_by_effect": "cube", "nearest_seen_by_visual": "ball"},
-    "t_block": {"nearest_seen_by_effect": "block_x", "nearest_seen_by_visual": "block_y"},
-}
+from symjax.stages import paper
 
 
 def main(
@@ -46,11 +28,11 @@ def main(
     train_dir: str | Path | None = None,
     objects=None,
 ) -> dict:
-    from experiments._stats import mcnemar_pvalue, paired_t_pvalue, summary
-    from symjax.agent import train_agent
+    from symjax.act.agent import train_agent
+    from symjax.act.run_tasks import run_tests
     from symjax.fewshot import categorise
-    from symjax.run_tasks import run_tests
     from symjax.sim.objects import resolve_object
+    from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue, summary
 
     out = Path(out)
     objects = list(objects or cfg.plan.novel_objects)
@@ -91,11 +73,7 @@ def main(
         "task2_success_pct": t2,
         "visual_vs_effect_pvalues": pvals,
         "per_test": per_test,
-        "paper": {
-            "task1_error_cm": PAPER_TASK1_CM,
-            "task2_success_pct": PAPER_TASK2_PCT,
-            "fewshot": PAPER_FEWSHOT,
-        },
+        "paper": {**paper.by_object(paper.FEWSHOT_OBJECTS), "fewshot": paper.FEWSHOT},
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
         "figures": [figure] if figure else [],
@@ -137,17 +115,3 @@ def _figure(t1: dict, t2: dict, out: Path) -> str | None:
     fig.savefig(out / "visual_vs_effect.png", dpi=110)
     plt.close(fig)
     return "visual_vs_effect.png"
-
-
-if __name__ == "__main__":
-    from experiments._cli import experiment_args
-
-    cfg, a = experiment_args(__doc__)
-    r = main(cfg, a.data, a.out, a.backend)
-    for obj, f in r["fewshot"].items():
-        print(
-            f"{obj:<11} effect z_o={f['effect_symbol']} ({f['nearest_seen_by_effect']})  "
-            f"visual z_o={f['visual_symbol']} ({f['nearest_seen_by_visual']})  "
-            f"task1 {r['task1_error_cm'][obj]['ours']['mean']:.2f} cm  "
-            f"task2 {r['task2_success_pct'][obj]['ours']['mean']:.0f} %"
-        )

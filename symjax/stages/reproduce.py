@@ -100,7 +100,7 @@ class Runner:
 
     def agent(self):
         if self._agent is None:
-            from symjax.agent import train_agent
+            from symjax.act.agent import train_agent
 
             _, self._agent = train_agent(
                 self.cfg, self.data, self.out / "plan", self.progress, self.out / "train"
@@ -136,12 +136,12 @@ class Runner:
         collect(self.cfg, self.data, progress=self.progress)
 
     def stage_train(self):
-        from experiments.table1_effect_error import main
+        from symjax.stages.table1 import main
 
         main(self.cfg, self.data, self.out / "train", progress=self.progress)
 
     def stage_cnmp(self):
-        from experiments.cnmp_eval import main
+        from symjax.stages.cnmp import main
 
         main(
             self.cfg,
@@ -153,7 +153,7 @@ class Runner:
         )
 
     def stage_tasks(self):
-        from experiments.table2_planning import main
+        from symjax.stages.table2 import main
 
         t0 = time.perf_counter()
         res = main(
@@ -167,7 +167,7 @@ class Runner:
         return {"plan_s": res["planner"]["total_s"], "tasks_s": time.perf_counter() - t0}
 
     def stage_oracle(self):
-        from experiments.oracle_ceiling import main
+        from symjax.stages.oracle import main
 
         main(
             self.cfg,
@@ -179,7 +179,7 @@ class Runner:
         )
 
     def stage_fewshot(self):
-        from experiments.table3_fewshot import main
+        from symjax.stages.table3 import main
 
         main(
             self.cfg,
@@ -191,7 +191,7 @@ class Runner:
         )
 
     def stage_baseline(self):
-        from experiments.baseline_dp import main
+        from symjax.stages.baseline import main
 
         main(
             self.cfg,
@@ -203,7 +203,7 @@ class Runner:
         )
 
     def stage_ablation(self):
-        from experiments.fig_bit_ablation import main
+        from symjax.stages.ablation import main
 
         main(
             self.cfg,
@@ -231,8 +231,8 @@ def reproduce(
 ) -> dict:
     """Run `stages` (default: all, in order) into out/, then assemble results.json and
     report.md from every finished stage. -> the assembled results."""
-    from experiments.report import assemble
     from symjax.sim.backends import resolve_backend
+    from symjax.stages.report import assemble
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

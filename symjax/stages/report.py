@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from symjax.config import Config
+from symjax.stages import paper
 
 
 def _read(path: Path) -> dict | None:
@@ -22,7 +23,7 @@ def _merge_methods(dest: dict, src: dict | None, key: str) -> None:
 
 def _task_pvalues(per_tests: list[dict | None]) -> dict:
     """Ours vs Diffusion Policy on matched tests: paired t (Task 1), McNemar (Task 2)."""
-    from experiments._stats import mcnemar_pvalue, paired_t_pvalue
+    from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
 
     merged = {"task1": {}, "task2": {}}
     for pt in per_tests:
@@ -50,7 +51,7 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     """Write out/results.json, out/report.md and out/figures/; return the results. device: where
     the stages ran, when not all on this process's JAX device (runs assembled from several
     machines)."""
-    from symjax.reproduce import _write_json, copy_figures
+    from symjax.stages.reproduce import _write_json, copy_figures
 
     out = Path(out)
     train = _read(out / "train" / "results.json")
@@ -106,7 +107,7 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
         res["planner"] = {
             k: tasks["planner"][k] for k in ("median_ms", "p95_ms", "expansions_median")
         }
-    from symjax.reproduce import STAGES
+    from symjax.stages.reproduce import STAGES
 
     timing = {n: stages[n]["seconds"] for n in STAGES if stages.get(n, {}).get("done")}
     if "tasks" in stages:
@@ -140,16 +141,6 @@ def _p(x) -> str:
 
 def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dict | None) -> str:
     """The paper's tables with the paper's numbers beside ours (markdown)."""
-    from experiments.table1_effect_error import PAPER_CM
-    from experiments.table2_planning import (
-        PAPER_DP_TASK1_CM,
-        PAPER_DP_TASK2_PCT,
-        PAPER_TASK1_CM,
-        PAPER_TASK2_PCT,
-    )
-    from experiments.table3_fewshot import PAPER_FEWSHOT
-    from experiments.table3_fewshot import PAPER_TASK1_CM as NOVEL_T1
-    from experiments.table3_fewshot import PAPER_TASK2_PCT as NOVEL_T2
 
     L = [
         f"# symjax reproduction — preset `{res['preset']}`",
@@ -161,7 +152,7 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
     if "effect_error_cm" in res:
         L += ["## Table I — position-effect prediction error (cm)", ""]
         L += ["| variant | paper | ours | p (paired t, vs ours) |", "| --- | ---: | ---: | ---: |"]
-        for v, (m, s) in PAPER_CM.items():
+        for v, (m, s) in paper.EFFECT_ERROR_CM.items():
             ours = res["effect_error_cm"].get(v)
             p = res["effect_error_pvalues"].get(v)
             L.append(f"| {v} | {m:.2f} ± {s:.3f} | {_ms(ours, digits=2)} | {_p(p)} |")
@@ -187,32 +178,26 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
             "(L1, mean over time) from the recorded effect.",
             "",
         ]
-    seen = [o for o in res.get("task1_error_cm", {}) if o in PAPER_TASK1_CM or o == "ball"]
+    seen = [o for o in res.get("task1_error_cm", {}) if o in paper.SEEN or o == "ball"]
     if seen:
         L += _planning_table(
             "Table II — planning on seen objects",
             res,
             seen,
             {
-                "ours": (PAPER_TASK1_CM, PAPER_TASK2_PCT),
-                "dp": (PAPER_DP_TASK1_CM, PAPER_DP_TASK2_PCT),
+                "ours": (paper.TASK1_CM["ours"], paper.TASK2_PCT["ours"]),
+                "dp": (paper.TASK1_CM["diffusion_policy"], paper.TASK2_PCT["diffusion_policy"]),
             },
         )
     if "oracle_ceiling" in res:
         L += _oracle_table(res)
     novel = [o for o in res.get("task1_error_cm", {}) if o in (fewshot or {}).get("fewshot", {})]
     if novel:
-        paper = {
-            "ours": (
-                {o: v["ours"] for o, v in NOVEL_T1.items()},
-                {o: v["ours"] for o, v in NOVEL_T2.items()},
-            ),
-            "dp": (
-                {o: v["diffusion_policy"] for o, v in NOVEL_T1.items()},
-                {o: v["diffusion_policy"] for o, v in NOVEL_T2.items()},
-            ),
+        both = {
+            "ours": (paper.TASK1_CM["ours"], paper.TASK2_PCT["ours"]),
+            "dp": (paper.TASK1_CM["diffusion_policy"], paper.TASK2_PCT["diffusion_policy"]),
         }
-        L += _planning_table("Table III — planning on novel objects (few-shot)", res, novel, paper)
+        L += _planning_table("Table III — planning on novel objects (few-shot)", res, novel, both)
         L += ["## Few-shot categorisation and visual-vs-effect", ""]
         L += [
             "| object | effect symbol (nearest seen) | visual symbol (nearest seen) "
@@ -223,7 +208,7 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
         pv = res.get("visual_vs_effect_pvalues", {})
         for o in novel:
             f = res["fewshot"][o]
-            pp = PAPER_FEWSHOT.get(o)
+            pp = paper.FEWSHOT.get(o)
             paper_s = (
                 f"{pp['nearest_seen_by_effect']} / {pp['nearest_seen_by_visual']}" if pp else "—"
             )
@@ -301,7 +286,7 @@ def _oracle_table(res: dict) -> list[str]:
     return L
 
 
-def _planning_table(title: str, res: dict, objs: list[str], paper: dict) -> list[str]:
+def _planning_table(title: str, res: dict, objs: list[str], ref: dict) -> list[str]:
     t1, t2 = res["task1_error_cm"], res["task2_success_pct"]
     pv = res.get("task_pvalues", {})
     L = [f"## {title}", ""]
@@ -316,10 +301,10 @@ def _planning_table(title: str, res: dict, objs: list[str], paper: dict) -> list
 
     for o in objs:
         L.append(
-            f"| {o} | {pp(paper['dp'][0], o)} / {pp(paper['ours'][0], o)} | "
+            f"| {o} | {pp(ref['dp'][0], o)} / {pp(ref['ours'][0], o)} | "
             f"{_ms(t1[o].get('diffusion_policy'))}, {_ms(t1[o].get('ours'))} | "
             f"{_p(pv.get('task1', {}).get(o))} | "
-            f"{pp(paper['dp'][1], o)} / {pp(paper['ours'][1], o)} | "
+            f"{pp(ref['dp'][1], o)} / {pp(ref['ours'][1], o)} | "
             f"{_ms(t2.get(o, {}).get('diffusion_policy'), digits=1)}, "
             f"{_ms(t2.get(o, {}).get('ours'), digits=1)} | {_p(pv.get('task2', {}).get(o))} |"
         )

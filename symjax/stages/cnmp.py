@@ -1,7 +1,7 @@
 """CNMP controller quality: held-out joint-trajectory error (rad), and what executing the generated
 trajectories does physically compared with the recorded interactions (object position error, cm).
 
-Run: python -m experiments.cnmp_eval --preset quick --data data/quick --out runs/quick/plan
+Stage `cnmp` of `symjax reproduce`, or `symjax cnmp`.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def main(
     n_rows: int = 100,
     train_dir: str | Path | None = None,
 ) -> dict:
-    from symjax.agent import train_agent
+    from symjax.act.agent import train_agent
     from symjax.models.bottleneck import int_to_bits
     from symjax.models.cnmp import gammas_from_symbols
     from symjax.sim.scene import HOME_CTRL
@@ -84,10 +84,3 @@ def main(
     }
     (out / "cnmp_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     return res
-
-
-if __name__ == "__main__":
-    from experiments._cli import experiment_args
-
-    cfg, a = experiment_args(__doc__)
-    print(json.dumps(main(cfg, a.data, a.out, a.backend), indent=1))

@@ -1,1 +1,0 @@
-"""One script per paper table or figure, each with main(cfg, ...) -> dict."""
