@@ -82,6 +82,9 @@ class TrainConfig:
     # weight of the code-usage entropy of both bottlenecks subtracted from the loss (0: the
     # paper's loss alone); symjax.train.losses.code_usage_entropy
     usage_weight: float = 0.0
+    # stop once no seed's stage-2 validation loss improved for this many epochs (0: never); the
+    # best-validation parameters are the result either way
+    patience: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +126,8 @@ class PlanConfig:
     task_objects: tuple[str, ...] = ("ball", "cube", "block_x", "block_y", "block_z")
     novel_objects: tuple[str, ...] = NOVEL_OBJECTS  # few-shot categorisation, Table III
     fewshot_demos: int = 3  # random exploration interactions per novel object (paper: 3)
+    # the demonstrations take push, pick-X, pick-Y in turn (False: each drawn, as in exploration)
+    fewshot_cover: bool = True
 
 
 @dataclasses.dataclass(frozen=True)

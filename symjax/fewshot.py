@@ -3,9 +3,11 @@
 Effect matching (the paper's "Few-Shot Object Generalization"): explore the novel object a few
 times with the training procedure, take each demonstration's z_a from the trained action encoder,
 decode (z_o, z_a) for every object symbol in use on the training data, and assign the z_o whose
-predicted effect trajectories are closest to the observed ones. The error is the training loss
-(MSE over all seven standardised channels: position, force and contact), so grasp affordances
-count as much as motion; the position-only error in cm is reported beside it.
+predicted effect trajectories are closest to the observed ones. The error is the standardised
+MSE with motion, force and contact weighing one third each (`modality_mse`), so that grasp
+affordances count as much as motion; the position-only error in cm is reported beside it. The
+demonstrations take the primitives in turn (push, pick-X, pick-Y), so three of them meet both
+grasps: random primitives leave one out more often than not.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from symjax.config import Config
 from symjax.sim.backends import make_engine
 from symjax.sim.explore import explore, row_seeds
 from symjax.sim.objects import resolve_object
+from symjax.sim.primitives import PRIMITIVES
 from symjax.sim.scene import build_scene
 
 DEMO_SEED_OFFSET = 7  # demonstrations never reuse a training row's seed (base seed + 7)
@@ -29,9 +32,16 @@ def demo_object_index(name: str) -> int:
     return 100 + zlib.crc32(name.encode()) % 900
 
 
+def demo_primitives(n: int, cover: bool) -> np.ndarray | None:
+    """The primitive of each of n demonstrations: push, pick-X, pick-Y in turn when `cover` (so
+    that three demonstrations meet every grasp affordance), else None (each drawn at random)."""
+    return np.arange(n, dtype=np.int32) % len(PRIMITIVES) if cover else None
+
+
 def demonstrations(cfg: Config, obj: str, n: int, seed: int = 0, backend: str = "auto") -> dict:
-    """n random exploration interactions of `obj` (name or MJCF path), collected exactly like the
-    training data -> dataset-style arrays (depth, actions, effects, positions, init_pos, ...)."""
+    """n exploration interactions of `obj` (name or MJCF path), collected like the training data
+    (placement and direction at random; the primitives in turn when cfg.plan.fewshot_cover) ->
+    dataset-style arrays (depth, actions, effects, positions, init_pos, ...)."""
     if n < 1:
         raise ValueError(f"few-shot needs at least one demonstration, got {n}")
     spec = resolve_object(obj)
@@ -40,7 +50,8 @@ def demonstrations(cfg: Config, obj: str, n: int, seed: int = 0, backend: str = 
     seeds = row_seeds(base, demo_object_index(spec.name), 0, n)
     engine = make_engine(scene, cfg.sim.n_sub, backend)
     try:
-        return explore(scene, engine, cfg.sim, seeds, batch=n)
+        prims = demo_primitives(n, cfg.plan.fewshot_cover)
+        return explore(scene, engine, cfg.sim, seeds, batch=n, primitives=prims)
     finally:
         engine.close()
 
@@ -57,6 +68,16 @@ class Match:
     @property
     def symbol(self) -> int:
         return int(self.candidates[np.argmin(self.errors)])
+
+
+MODALITIES = (slice(0, 3), slice(3, 6), slice(6, 7))  # position, force, contact channels
+
+
+def modality_mse(diff: np.ndarray) -> np.ndarray:
+    """Mean squared standardised error [K] of diff [K, n, T, 7] with each modality counting
+    equally: the mean over position, force and contact of each one's mean over its channels,
+    time and demonstrations (contact, one channel of seven, weighs as much as motion)."""
+    return np.mean([(diff[..., m] ** 2).mean(axis=(1, 2, 3)) for m in MODALITIES], axis=0)
 
 
 def effect_match(trained, demos: dict, candidates, seed_index: int = 0) -> Match:
@@ -79,7 +100,7 @@ def effect_match(trained, demos: dict, candidates, seed_index: int = 0) -> Match
     norm = trained.norm
     target = (demos["effects"] - norm.effect_mean) / norm.effect_std
     pred = np.asarray(pred)
-    mse = ((pred - target[None]) ** 2).mean(axis=(1, 2, 3))
+    mse = modality_mse(pred - target[None])
     pos = pred[..., :3] * norm.effect_std[:3] + norm.effect_mean[:3]
     pos_cm = 100 * np.abs(pos - demos["effects"][None, ..., :3]).sum(-1).mean(axis=(1, 2))
     return Match(candidates, mse, pos_cm, np.asarray(bits_to_int(za_bits)))
@@ -153,7 +174,7 @@ def categorise(
         finally:
             engine.close()
         diff = (effects(rec) - demos["effects"]) / norm.effect_std
-        replay[name] = float((diff**2).mean())
+        replay[name] = float(modality_mse(diff[None])[0])
     names = list(seen)
     logits = visual_logits(trained, cfg, [obj, *names])
     from symjax.models.bottleneck import binarize, bits_to_int

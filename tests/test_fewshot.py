@@ -102,3 +102,34 @@ def test_significance_tests():
     assert mcnemar_pvalue([True] * 10, [False] * 10) == pytest.approx(2 * 0.5**10)
     with pytest.raises(ValueError, match="matched"):
         paired_t_pvalue([1, 2], [1, 2, 3])
+
+
+def test_demonstrations_take_the_primitives_in_turn(debug_cfg):
+    """Three demonstrations meet push, pick-X and pick-Y; with cover off they are drawn as in
+    exploration (the same rows a training collection would give for those seeds)."""
+    import dataclasses
+
+    from symjax.fewshot import demo_primitives, demonstrations
+
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
+    )
+    demos = demonstrations(cfg, "cube", 3, backend="cpu")
+    assert demos["primitive"].tolist() == [0, 1, 2]
+    assert (
+        demo_primitives(5, True).tolist() == [0, 1, 2, 0, 1] and demo_primitives(5, False) is None
+    )
+    drawn = dataclasses.replace(cfg, plan=dataclasses.replace(cfg.plan, fewshot_cover=False))
+    random = demonstrations(drawn, "cube", 3, backend="cpu")
+    assert random["primitive"].shape == (3,)
+    # the forced primitive changes the primitive only: same placement from the same seed
+    np.testing.assert_array_equal(random["init_pos"], demos["init_pos"])
+
+
+def test_modality_mse_weighs_motion_force_and_contact_equally():
+    from symjax.fewshot import modality_mse
+
+    diff = np.zeros((2, 1, 4, 7))
+    diff[0, ..., 6] = 1.0  # contact, one channel of seven
+    diff[1, ..., 0:3] = 1.0  # all three position channels
+    np.testing.assert_allclose(modality_mse(diff), [1 / 3, 1 / 3])

@@ -112,3 +112,66 @@ def test_train_refuses_a_corrupt_dataset(ds_dir, tmp_path, capsys):
         main(["train", "--preset", "debug", "--data", str(bad), "--out", str(tmp_path / "o")]) == 2
     )
     assert "schema_version" in capsys.readouterr().err
+
+
+def test_code_usage_and_stage1_collapse_are_read_from_the_symbols():
+    from symjax.train.evaluate import codes_in_use, stage1_codes
+
+    prim = np.repeat([0, 1, 2], 100)
+    # stage-1 codes (first 2 of 5 bits) 0, 1, 2 for the three primitives; 3 directions each
+    za = np.concatenate([np.arange(100) % 3 + 8 * p for p in range(3)])
+    assert codes_in_use(za, prim, 32) == {"push": 3, "pick_place_x": 3, "pick_place_y": 3}
+    ok = stage1_codes(za, prim, 5, 2)
+    assert not ok["collapsed"] and ok["codes"]["push"] == [100, 0, 0, 0]
+    # pick-X and pick-Y on one stage-1 code: collapsed
+    merged = np.where(prim == 2, za - 8, za)
+    assert stage1_codes(merged, prim, 5, 2)["collapsed"]
+    # one stage-1 bit never set: collapsed too
+    dead = za & 0b10111
+    assert stage1_codes(dead, prim, 5, 2)["collapsed"]
+    # a code below 2 % of a primitive's rows is not in use
+    rare = za.copy()
+    rare[0] = 31
+    assert codes_in_use(rare, prim, 32)["push"] == 3
+
+
+def test_code_usage_entropy_is_one_for_even_codes_and_zero_for_one_code():
+    import jax.numpy as jnp
+
+    from symjax.train.losses import code_usage_entropy
+
+    codes = np.array([[b >> 1 & 1, b & 1] for b in range(4)], np.float32)
+    even = jnp.asarray(np.where(codes > 0, 20.0, -20.0))  # four samples, one per code
+    np.testing.assert_allclose(float(code_usage_entropy(even)), 1.0, atol=1e-5)
+    one = jnp.full((4, 2), 20.0)
+    np.testing.assert_allclose(float(code_usage_entropy(one)), 0.0, atol=1e-5)
+    # a masked bit is not counted: two codes used evenly on the one bit kept
+    half = float(code_usage_entropy(even, jnp.array([1.0, 0.0])))
+    np.testing.assert_allclose(half, 1.0, atol=1e-5)
+
+
+def test_early_stopping_ends_when_no_seed_improves_and_stays_ended(ds_dir, debug_cfg, tmp_path):
+    base = _cfg(debug_cfg, epochs=10)
+    # lr 0: the validation loss never improves after the first stage-2 epoch
+    cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, lr=0.0, patience=2))
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, checkpoint_every=5))
+    ds = load_dataset(ds_dir)
+    train_variant(cfg, ds, "ours", tmp_path / "es", progress=False)
+    path = tmp_path / "es" / "metrics.jsonl"
+    epochs = [json.loads(s)["epoch"] for s in path.read_text().splitlines()]
+    assert epochs == [1, 2, 3, 4, 5]  # 2 of stage 1, the best, then 2 without improvement
+    train_variant(cfg, ds, "ours", tmp_path / "es", progress=False)  # resumed: already done
+    assert [json.loads(s)["epoch"] for s in path.read_text().splitlines()] == epochs
+
+
+def test_a_resume_keeps_each_epoch_once_in_the_metrics(ds_dir, debug_cfg, tmp_path):
+    cfg = _cfg(debug_cfg, epochs=4)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, checkpoint_every=2))
+    ds = load_dataset(ds_dir)
+    train_variant(cfg, ds, "ours", tmp_path / "m", progress=False, stop_after=3)
+    path = tmp_path / "m" / "metrics.jsonl"
+    # a crash after epoch 4 was logged but before its checkpoint was written
+    with path.open("a") as f:
+        f.write(json.dumps({"epoch": 4, "stage": 2, "train_loss": [0.0], "val_loss": [0.0]}) + "\n")
+    train_variant(cfg, ds, "ours", tmp_path / "m", progress=False)
+    assert [json.loads(s)["epoch"] for s in path.read_text().splitlines()] == [1, 2, 3, 4]

@@ -26,9 +26,9 @@ from symjax.config import Config, DiffusionConfig
 from symjax.data.dataset import Dataset
 from symjax.models.diffusion import DiffusionPolicyNet
 from symjax.train.ckpt import restore
-from symjax.train.cnmp_loop import _truncate_metrics
 from symjax.train.data import make_splits
 from symjax.train.loop import TrainingError
+from symjax.train.shell import truncate_metrics
 from symjax.train.step import epoch_plan
 
 
@@ -157,7 +157,7 @@ def train_dp(
             "ema": jax.tree.map(jnp.copy, params),
             "step": jnp.zeros((), jnp.int32),
         }
-    _truncate_metrics(out / "metrics.jsonl", start)
+    truncate_metrics(out / "metrics.jsonl", start)
 
     def save(epoch):
         mgr.save(epoch, args=ocp.args.StandardSave({**state, "epoch": epoch}))

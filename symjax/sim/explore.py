@@ -24,14 +24,17 @@ def row_seeds(base_seed: int, object_index: int, start: int, stop: int) -> np.nd
     return np.arange(start, stop, dtype=np.int64) + base_seed * 10**9 + object_index * 10**7
 
 
-def sample_interaction(key: jax.Array, half_extent: jax.Array, rest_z: jax.Array, cfg: SimConfig):
+def sample_interaction(
+    key: jax.Array, half_extent: jax.Array, rest_z: jax.Array, cfg: SimConfig, primitive=-1
+):
     """One interaction from its key: placement xy uniform on the workspace, primitive uniform on
-    {push, pick-place X, pick-place Y}. Returns init_pos [3], primitive [], ctrl [T, 7],
-    params [K]."""
+    {push, pick-place X, pick-place Y} unless `primitive` >= 0 names it. Returns init_pos [3],
+    primitive [], ctrl [T, 7], params [K]."""
     k_x, k_y, k_p, k_prim = jax.random.split(key, 4)
     x = jax.random.uniform(k_x, (), minval=cfg.workspace_x[0], maxval=cfg.workspace_x[1])
     y = jax.random.uniform(k_y, (), minval=cfg.workspace_y[0], maxval=cfg.workspace_y[1])
-    primitive = jax.random.randint(k_p, (), 0, N_PRIMITIVES)
+    drawn = jax.random.randint(k_p, (), 0, N_PRIMITIVES)
+    primitive = jnp.where(jnp.asarray(primitive) >= 0, primitive, drawn)
     pos = jnp.array([x, y, rest_z])
     ctrl, params = primitive_ctrl(
         k_prim, pos, half_extent, primitive, cfg.T, cfg.distance, cfg.lift_range, cfg.ik_iters
@@ -41,11 +44,11 @@ def sample_interaction(key: jax.Array, half_extent: jax.Array, rest_z: jax.Array
 
 @functools.lru_cache(maxsize=8)
 def _sampler(cfg: SimConfig):
-    def one(seed, half, rest_z):  # seed: [2] uint32 halves of the int64 row seed
+    def one(seed, half, rest_z, primitive):  # seed: [2] uint32 halves of the int64 row seed
         key = jax.random.fold_in(jax.random.key(seed[0]), seed[1])
-        return sample_interaction(key, half, rest_z, cfg)
+        return sample_interaction(key, half, rest_z, cfg, primitive)
 
-    return jax.jit(jax.vmap(one, in_axes=(0, None, None)))
+    return jax.jit(jax.vmap(one, in_axes=(0, None, None, 0)))
 
 
 def _split_seeds(seeds: np.ndarray) -> jax.Array:
@@ -53,11 +56,17 @@ def _split_seeds(seeds: np.ndarray) -> jax.Array:
     return jnp.asarray(np.stack([s & 0xFFFFFFFF, s >> 32], axis=-1).astype(np.uint32))
 
 
-def plan_interactions(scene: Scene, cfg: SimConfig, seeds: np.ndarray) -> dict[str, np.ndarray]:
+def plan_interactions(
+    scene: Scene, cfg: SimConfig, seeds: np.ndarray, primitives: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """Host shell over the jitted sampler: seeds [N] -> init_pos [N,3], primitive [N], ctrl [N,T,7],
-    params [N,K], qpos0 [N,nq]."""
+    params [N,K], qpos0 [N,nq]. primitives [N]: the primitive of each row (-1: drawn)."""
+    forced = np.full(len(seeds), -1, np.int32) if primitives is None else primitives
     pos, prim, ctrl, params = _sampler(cfg)(
-        _split_seeds(seeds), jnp.asarray(scene.half_extent, jnp.float32), scene.rest_z
+        _split_seeds(seeds),
+        jnp.asarray(scene.half_extent, jnp.float32),
+        scene.rest_z,
+        jnp.asarray(forced, jnp.int32),
     )
     pos, ctrl = np.asarray(pos, np.float32), np.asarray(ctrl, np.float32)
     qpos0 = np.stack([scene.home_qpos(p) for p in pos])
@@ -88,10 +97,19 @@ def record(scene: Scene, cfg: SimConfig, plan: dict, sensordata: np.ndarray, see
     }
 
 
-def explore(scene: Scene, engine, cfg: SimConfig, seeds: np.ndarray, batch: int, on_batch=None):
+def explore(
+    scene: Scene,
+    engine,
+    cfg: SimConfig,
+    seeds: np.ndarray,
+    batch: int,
+    on_batch=None,
+    primitives: np.ndarray | None = None,
+):
     """Plan, simulate (in physics batches of `batch`) and record interactions of one scene ->
-    dataset rows. on_batch(n) is called after each physics batch."""
-    plan = plan_interactions(scene, cfg, seeds)
+    dataset rows. on_batch(n) is called after each physics batch; primitives [N] as in
+    `plan_interactions`."""
+    plan = plan_interactions(scene, cfg, seeds, primitives)
     sens = []
     for lo in range(0, len(seeds), batch):
         sl = slice(lo, lo + batch)

@@ -106,4 +106,3 @@ def main(path: str | Path, full: bool = True, acts: bool = False) -> list[str]:
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path} is not JSON ({exc})") from None
     return problems(res, full) + (acting_problems(res) if acts else [])
-

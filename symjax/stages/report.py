@@ -72,6 +72,9 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     if train:
         res["effect_error_cm"] = train["effect_error_cm"]
         res["effect_error_pvalues"] = train["effect_error_pvalues"]
+        for key in ("effect_mae_cm", "per_seed"):
+            if key in train:
+                res[key] = train[key]
     t1, t2 = {}, {}
     for src in (tasks, fewshot, dp):
         _merge_methods(t1, src, "task1_error_cm")
@@ -151,11 +154,22 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
     ]
     if "effect_error_cm" in res:
         L += ["## Table I — position-effect prediction error (cm)", ""]
-        L += ["| variant | paper | ours | p (paired t, vs ours) |", "| --- | ---: | ---: | ---: |"]
+        L += [
+            "L1 norm over xyz, mean over samples and time (the paper's equation); the per-element "
+            "mean absolute error is a third of it.",
+            "",
+            "| variant | paper | ours | p (paired t, vs ours) | ours, per-element MAE |",
+            "| --- | ---: | ---: | ---: | ---: |",
+        ]
         for v, (m, s) in paper.EFFECT_ERROR_CM.items():
             ours = res["effect_error_cm"].get(v)
             p = res["effect_error_pvalues"].get(v)
-            L.append(f"| {v} | {m:.2f} ± {s:.3f} | {_ms(ours, digits=2)} | {_p(p)} |")
+            mae = res.get("effect_mae_cm", {}).get(v)
+            L.append(
+                f"| {v} | {m:.2f} ± {s:.3f} | {_ms(ours, digits=2)} | {_p(p)} | "
+                f"{_ms(mae, digits=2)} |"
+            )
+        L += _seed_table(res.get("per_seed", {}))
         sym = (train or {}).get("symbols", {}).get("ours")
         if sym:
             L += [
@@ -252,6 +266,27 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
         L += [f"- [{v}]({v})" for v in res.get("videos", [])]
         L.append("")
     return "\n".join(L)
+
+
+def _seed_table(per_seed: dict) -> list[str]:
+    """One row per variant and seed: error, symbols in use, whether stage 1 collapsed."""
+    if not per_seed:
+        return []
+    L = [
+        "",
+        "| variant | seed | error (cm) | object symbols | action codes per primitive "
+        "(push / pick-X / pick-Y) | stage 1 collapsed |",
+        "| --- | ---: | ---: | ---: | --- | --- |",
+    ]
+    for v, seeds in per_seed.items():
+        for d in seeds:
+            codes = " / ".join(str(n) for n in d["action_codes_per_primitive"].values())
+            L.append(
+                f"| {v} | {d['seed']} | {d['effect_error_cm']:.2f} | "
+                f"{d['distinct_object_symbols']} | {codes} | "
+                f"{'yes' if d['stage1']['collapsed'] else 'no'} |"
+            )
+    return L
 
 
 def _oracle_table(res: dict) -> list[str]:

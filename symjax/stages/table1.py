@@ -90,22 +90,30 @@ def main(
 ) -> dict:
     """Train (or resume) every variant on `data`, evaluate on the held-out split, write
     out/results.json (effect_error_cm, effect_error_pvalues, symbols) and out/figures/."""
-    from symjax.train.evaluate import effect_errors_cm, symbol_stats
+    from symjax.train.evaluate import effect_errors_cm, seed_report, symbol_stats
     from symjax.train.loop import train_variant
 
     out = Path(out)
     ds = load_dataset(data)
     variants = tuple(variants or cfg.train.variants)
     seeds = tuple(seeds or cfg.train.seeds)
-    errors, sym, figures, trained = {}, {}, [], {}
+    errors, sym, per_seed, figures, trained = {}, {}, {}, [], {}
     for v in variants:
         tr = train_variant(cfg, ds, v, out / v, seeds=seeds, progress=progress)
         trained[v] = tr
         errors[v] = effect_errors_cm(tr, ds)
         sym[v] = symbol_stats(tr, ds, tr.splits.test)
+        per_seed[v] = seed_report(tr, ds, tr.splits.test)
     for v in variants:  # per variant, so runs of single variants (parallel calls) merge
         (out / v / "effect_errors.json").write_text(
-            json.dumps({"runs": errors[v].tolist(), "symbols": sym[v], "seeds": list(seeds)})
+            json.dumps(
+                {
+                    "runs": errors[v].tolist(),
+                    "symbols": sym[v],
+                    "per_seed": per_seed[v],
+                    "seeds": list(seeds),
+                }
+            )
         )
     for other in cfg.train.variants:  # variants finished earlier in this directory
         path = out / other / "effect_errors.json"
@@ -113,6 +121,7 @@ def main(
             d = json.loads(path.read_text())
             if d["seeds"] == list(seeds):
                 errors[other], sym[other] = np.asarray(d["runs"]), d["symbols"]
+                per_seed[other] = d.get("per_seed", [])
     table, pvalues = summarise(errors)
     if "ours" in trained:
         try:
@@ -123,9 +132,11 @@ def main(
         "schema_version": 1,
         "preset": cfg.preset,
         "effect_error_cm": table,
+        "effect_mae_cm": summarise({v: e / 3 for v, e in errors.items()})[0],
         "effect_error_pvalues": pvalues,
         "paper_effect_error_cm": EFFECT_ERROR_CM,
         "symbols": sym,
+        "per_seed": per_seed,
         "figures": figures,
         "test_rows": int(len(trained[variants[0]].splits.test)),
         "seeds": list(trained[variants[0]].seeds),
@@ -146,17 +157,20 @@ def merge(parts: list[dict]) -> dict:
             first["preset"],
         ):
             raise ValueError("Table I parts differ in seeds, test rows or preset: not mergeable")
-    errors, sym, figures = {}, {}, []
+    errors, sym, per_seed, figures = {}, {}, {}, []
     for p in parts:
         for v, d in p["effect_error_cm"].items():
             errors[v] = np.asarray(d["runs"])
         sym.update(p["symbols"])
+        per_seed.update(p.get("per_seed", {}))
         figures += [f for f in p["figures"] if f not in figures]
     table, pvalues = summarise(errors)
     return {
         **first,
         "effect_error_cm": table,
+        "effect_mae_cm": summarise({v: e / 3 for v, e in errors.items()})[0],
         "effect_error_pvalues": pvalues,
         "symbols": sym,
+        "per_seed": per_seed,
         "figures": figures,
     }

@@ -31,6 +31,7 @@ from symjax.models.cnmp import (
 from symjax.sharding import make_mesh, replicate
 from symjax.train.ckpt import restore
 from symjax.train.loop import TrainingError, resolve_epoch_mode
+from symjax.train.shell import truncate_metrics
 
 ARM = slice(0, 6)  # the UR10e joints (rad); index 6 is the gripper opening (m)
 
@@ -170,13 +171,6 @@ def _epoch_runner(graphdef, tx, cfg: Config, n: int, mode: str, mesh=None):
     return epoch
 
 
-def _truncate_metrics(path: Path, epoch: int) -> None:
-    """Drop lines past the checkpoint being resumed from, so metrics.jsonl has each epoch once."""
-    if path.exists():
-        keep = [s for s in path.read_text().splitlines() if json.loads(s)["epoch"] <= epoch]
-        path.write_text("".join(s + "\n" for s in keep))
-
-
 def train_cnmp(
     cfg: Config,
     actions: np.ndarray,
@@ -221,7 +215,7 @@ def train_cnmp(
         template = {"params": params, "opt_state": opt_state, "epoch": 0}
         state = restore(mgr, mgr.latest_step(), template)
         params, opt_state, start = state["params"], state["opt_state"], int(state["epoch"])
-    _truncate_metrics(out / "metrics.jsonl", start)
+    truncate_metrics(out / "metrics.jsonl", start)
 
     def save(epoch):
         mgr.save(

@@ -65,3 +65,73 @@ def symbol_stats(
         "z_a_directions": spread,
         "push_vs_pick_confusion": mixed,
     }
+
+
+USE_SHARE = 0.02  # a code is "in use" by a primitive when it holds this share of its rows
+
+
+def codes_in_use(za: np.ndarray, prim: np.ndarray, n_codes: int) -> dict[str, int]:
+    """Per primitive, how many action codes hold at least USE_SHARE of its rows."""
+    out = {}
+    for p, name in enumerate(PRIMITIVES):
+        counts = np.bincount(za[prim == p], minlength=n_codes)
+        out[name] = int((counts >= max(1.0, USE_SHARE * counts.sum())).sum()) if counts.sum() else 0
+    return out
+
+
+def stage1_codes(za: np.ndarray, prim: np.ndarray, s_a: int, k: int) -> dict:
+    """What the first k action bits (the stage-1 code) do per primitive: the code counts of each,
+    and `collapsed`: a bit with under 1 % of the rows on one side, or two primitives whose rows
+    mostly share one stage-1 code (the bottleneck then cannot tell them apart)."""
+    code = za >> (s_a - k)
+    table = {
+        name: np.bincount(code[prim == p], minlength=2**k).tolist()
+        for p, name in enumerate(PRIMITIVES)
+    }
+    bits = (code[:, None] >> np.arange(k - 1, -1, -1)) & 1
+    dead = bool(np.any(np.minimum(bits.mean(0), 1 - bits.mean(0)) < 0.01)) if len(code) else True
+    major = [int(np.argmax(c)) for c in table.values() if sum(c)]
+    return {"codes": table, "collapsed": dead or len(set(major)) < len(major)}
+
+
+def seed_report(tr: Trained, ds: Dataset, idx: np.ndarray) -> list[dict]:
+    """Per seed, on rows idx: the position-effect error (cm; the paper's L1 over xyz, and the
+    per-element mean absolute error, a third of it) overall, per object and per primitive; the
+    object symbol of each object (majority) and how many are distinct; action codes in use per
+    primitive; the stage-1 codes and whether the bottleneck collapsed there."""
+    pred, zo, za = tr.predict(ds.arrays["depth"][idx], ds.arrays["actions"][idx])
+    target = ds.arrays["effects"][idx]
+    obj, prim = ds.arrays["object"][idx], ds.arrays["primitive"][idx]
+    s_a = tr.cfg.model.s_a
+    k = tr.cfg.train.stage1_action_bits
+    out = []
+    for s, seed in enumerate(tr.seeds):
+        l1 = 100 * np.abs(pred[s][..., :3] - target[..., :3]).sum(-1).mean(-1)  # [N] cm
+        zo_s, za_s = np.asarray(bits_to_int(zo[s])), np.asarray(bits_to_int(za[s]))
+        objects = {
+            name: int(np.bincount(zo_s[obj == j]).argmax())
+            for j, name in enumerate(ds.objects)
+            if (obj == j).any()
+        }
+        out.append(
+            {
+                "seed": int(seed),
+                "effect_error_cm": float(l1.mean()),
+                "effect_mae_cm": float(l1.mean() / 3),
+                "error_by_object_cm": {
+                    n: float(l1[obj == j].mean())
+                    for j, n in enumerate(ds.objects)
+                    if (obj == j).any()
+                },
+                "error_by_primitive_cm": {
+                    n: float(l1[prim == p].mean())
+                    for p, n in enumerate(PRIMITIVES)
+                    if (prim == p).any()
+                },
+                "object_symbols": objects,
+                "distinct_object_symbols": len(set(objects.values())),
+                "action_codes_per_primitive": codes_in_use(za_s, prim, 2**s_a),
+                "stage1": stage1_codes(za_s, prim, s_a, k),
+            }
+        )
+    return out

@@ -20,9 +20,10 @@ from symjax.config import Config
 from symjax.data.dataset import Dataset
 from symjax.models.effect_net import EffectNet
 from symjax.sharding import make_mesh, replicate
-from symjax.train.ckpt import restore
+from symjax.train.ckpt import restore, saved_tree
 from symjax.train.data import Norm, Splits, make_splits, model_inputs
 from symjax.train.losses import ALL_CHANNELS, FORCE_CONTACT
+from symjax.train.shell import truncate_metrics
 from symjax.train.step import epoch_plan, make_epoch_fn, make_predict_fn, make_step_fn
 
 VARIANTS = ("ours", "single_stage", "fully_connected")
@@ -51,6 +52,13 @@ def stage_masks(cfg: Config, stage: int) -> tuple[jax.Array, jax.Array]:
     if stage == 1:
         return jnp.array([1.0] * k + [0.0] * (s_a - k)), jnp.array(FORCE_CONTACT)
     return jnp.ones(s_a), jnp.array(ALL_CHANNELS)
+
+
+def stopped(cfg: Config, since_best: np.ndarray) -> bool:
+    """Early stopping: every seed's stage-2 validation loss has not improved for
+    cfg.train.patience epochs (never when patience is 0)."""
+    p = cfg.train.patience
+    return p > 0 and bool(np.all(np.asarray(since_best) >= p))
 
 
 def resolve_epoch_mode(mode: str) -> str:
@@ -172,6 +180,7 @@ def train_variant(
     params, opt_state, rest = replicate((params, opt_state, rest), mesh)
     best_val = np.full(len(seeds), np.inf, np.float32)
     best_params = jax.tree.map(jnp.copy, params)  # params are donated each epoch
+    since_best = np.zeros(len(seeds), np.int32)  # stage-2 epochs since each seed's best val
     start = 0
 
     last_mgr = ocp.CheckpointManager(
@@ -188,11 +197,15 @@ def train_variant(
         "epoch": 0,
     }
     if last_mgr.latest_step() is not None:
+        if "since_best" in saved_tree(last_mgr.directory, last_mgr.latest_step()):
+            template["since_best"] = since_best
         state = restore(last_mgr, last_mgr.latest_step(), template)
         params, opt_state = state["params"], state["opt_state"]
         best_params, best_val = state["best_params"], np.asarray(state["best_val"])
+        since_best = np.asarray(state.get("since_best", since_best), np.int32)
         start = int(state["epoch"])
 
+    truncate_metrics(out / "metrics.jsonl", start)
     epoch_fn = make_epoch_runner(
         graphdef,
         tx,
@@ -215,6 +228,7 @@ def train_variant(
             "opt_state": opt_state,
             "best_params": best_params,
             "best_val": best_val,
+            "since_best": since_best,
             "epoch": epoch,
         }
         last_mgr.save(epoch, args=ocp.args.StandardSave(state))
@@ -223,6 +237,8 @@ def train_variant(
         best_mgr.wait_until_finished()
 
     end = cfg.train.epochs if stop_after is None else min(cfg.train.epochs, start + stop_after)
+    if stopped(cfg, since_best):  # a resumed run that stopped early is finished
+        end = start
     bar = tqdm(
         range(start, end),
         initial=start,
@@ -254,6 +270,7 @@ def train_variant(
             if stage == 2:
                 better = vl < best_val
                 best_val = np.where(better, vl, best_val)
+                since_best = np.where(better, 0, since_best + 1).astype(np.int32)
                 best_params = jax.tree.map(
                     lambda b, p, better=better: jnp.where(
                         better.reshape((-1,) + (1,) * (p.ndim - 1)), p, b
@@ -275,8 +292,11 @@ def train_variant(
             )
             log.flush()
             bar.set_postfix(stage=stage, loss=f"{losses.mean():.4f}", val=f"{vl.mean():.4f}")
-            if (epoch + 1) % cfg.train.checkpoint_every == 0 or epoch + 1 == end:
+            done = stopped(cfg, since_best)
+            if (epoch + 1) % cfg.train.checkpoint_every == 0 or epoch + 1 == end or done:
                 save(epoch + 1)
+            if done:
+                break
     bar.close()
     if start >= end and last_mgr.latest_step() is None:
         save(end)
