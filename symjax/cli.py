@@ -85,34 +85,38 @@ def cmd_train(args, cfg: Config) -> None:
         print(f"  paired t-test ours vs {v}: p = {p:.3g}")
 
 
-def cmd_cnmp(args, cfg: Config) -> None:
-    from symjax.stages.cnmp import main
+def _agent(args, cfg: Config):
+    """The agent folder named by --agent, checked against the config of this call."""
+    from symjax.act.agent import load_agent
 
-    res = main(
-        cfg,
-        args.data,
-        args.out,
-        backend=cfg.collect.backend,
-        progress=not args.quiet,
-        train_dir=args.train_dir,
+    return load_agent(args.agent, cfg)
+
+
+def cmd_cnmp(args, cfg: Config) -> None:
+    from symjax.data.dataset import load_dataset
+    from symjax.stages.cnmp import main
+    from symjax.train.loop import train_variant
+
+    ds = load_dataset(args.data)
+    trained = train_variant(
+        cfg, ds, "ours", Path(args.train_dir) / "ours", seeds=cfg.train.seeds, load_only=True
     )
+    res, _ = main(cfg, ds, trained, args.out, cfg.collect.backend, progress=not args.quiet)
     print(
-        f"CNMP on {res['rows']} held-out interactions: "
-        f"joint error {res['trajectory_error_rad']:.4f} "
-        f"rad; executed, the object ends {res['physical_effect_error_cm']:.2f} cm (L1, mean over "
-        "time) from the recorded effect"
+        f"agent in {Path(args.out) / 'agent'}; CNMP on {res['rows']} held-out interactions: "
+        f"joint error {res['trajectory_error_rad']:.4f} rad from the home pose; executed, the "
+        f"object ends {res['physical_effect_error_cm']:.2f} cm (L1, mean over time) from the "
+        "recorded effect"
     )
 
 
 def cmd_plan(args, cfg: Config) -> None:
-    from symjax.act.agent import train_agent
     from symjax.act.run_tasks import object_symbol, run_task
     from symjax.sim.objects import resolve_object
 
-    obj = resolve_object(args.object)  # unknown names fail before any training
-    _, agent = train_agent(cfg, args.data, args.out, not args.quiet, args.train_dir)
-    trained = agent.trained
-    z_o = object_symbol(trained, args.object, cfg)
+    obj = resolve_object(args.object)  # unknown names fail before anything loads
+    agent = _agent(args, cfg)
+    z_o = object_symbol(agent.trained, args.object, cfg)
     res = run_task(
         cfg,
         args.task,
@@ -141,27 +145,24 @@ def cmd_render(args, cfg: Config) -> None:
     if gl_available() is None:  # before mujoco is imported, so MUJOCO_GL can still be chosen
         print(no_gl_notice())
         return
-    from symjax.act.agent import train_agent
     from symjax.render import render_videos
     from symjax.sim.objects import resolve_object
 
-    resolve_object(args.object)  # unknown names fail before any training
-    _, agent = train_agent(cfg, args.data, args.out, progress=not args.quiet)
+    resolve_object(args.object)  # unknown names fail before anything loads
+    agent = _agent(args, cfg)
     paths = render_videos(cfg, agent, [args.object], [args.task], args.tests, args.out, args.seed)
     print("\n".join(str(p) for p in paths))
 
 
 def cmd_fewshot(args, cfg: Config) -> None:
-    from symjax.act.agent import train_agent
     from symjax.fewshot import categorise
     from symjax.sim.objects import resolve_object
 
-    name = resolve_object(args.object).name  # unknown names fail before any training
-    ds, agent = train_agent(cfg, args.data, args.out, not args.quiet, args.train_dir)
-    res = categorise(
-        cfg, agent.trained, ds, args.object, args.demos, args.seed, cfg.collect.backend
-    )
+    name = resolve_object(args.object).name  # unknown names fail before anything loads
+    agent = _agent(args, cfg)
+    res = categorise(cfg, agent, args.object, args.demos, args.seed, cfg.collect.backend)
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     (out / f"fewshot_{name}.json").write_text(json.dumps(res, indent=1, sort_keys=True))
     seen = res["seen_object_symbols"]
     print(f"{name}: {args.demos} demonstrations, action symbols {res['demo_action_symbols']}")
@@ -278,37 +279,36 @@ def build_parser() -> argparse.ArgumentParser:
     devices_flag(t)
     t.set_defaults(func=cmd_train)
 
-    cn = sub.add_parser("cnmp", help="train the CNMP controller and measure it (resumable)")
+    cn = sub.add_parser("cnmp", help="build the agent (library + CNMP) of a finished train run")
     common(cn, "runs/{preset}/plan")
-    cn.add_argument("--data", required=True)
-    cn.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
+    cn.add_argument("--data", required=True, help="the dataset the train run was trained on")
+    cn.add_argument("--train-dir", required=True, help="a finished `symjax train` output")
     cn.set_defaults(func=cmd_cnmp)
 
-    pl = sub.add_parser("plan", help="plan and execute one Task 1 / Task 2 test")
+    agent_help = "an agent folder (OUT/agent of `symjax cnmp`, or a run's plan/agent)"
+    pl = sub.add_parser("plan", help="plan and execute one Task 1 / Task 2 test with an agent")
     common(pl, "runs/{preset}/plan")
-    pl.add_argument("--data", required=True)
-    pl.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
+    pl.add_argument("--agent", required=True, help=agent_help)
     pl.add_argument("--task", type=int, choices=[1, 2], default=1)
     pl.add_argument("--object", default="cube", help="object name or MJCF path")
-    pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument("--seed", type=int, default=0, help="which seeded test")
     pl.set_defaults(func=cmd_plan)
 
-    r = sub.add_parser("render", help="videos of planned executions -> out/videos/*.gif")
+    r = sub.add_parser("render", help="videos of an agent's planned executions -> OUT/videos/")
     common(r, "runs/{preset}/plan")
-    r.add_argument("--data", required=True)
+    r.add_argument("--agent", required=True, help=agent_help)
     r.add_argument("--task", type=int, choices=[1, 2], default=1)
     r.add_argument("--object", default="cube", help="object name or MJCF path")
-    r.add_argument("--tests", type=int, default=2)
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--tests", type=int, default=2, help="how many seeded tests to film")
+    r.add_argument("--seed", type=int, default=0, help="the first test's seed")
     r.set_defaults(func=cmd_render)
 
     fs = sub.add_parser("fewshot", help="object symbol of a novel object from a few demos")
     common(fs, "runs/{preset}/plan")
-    fs.add_argument("--data", required=True)
-    fs.add_argument("--train-dir", default=None, help="reuse seed 0 of this `symjax train` run")
+    fs.add_argument("--agent", required=True, help=agent_help)
     fs.add_argument("--object", required=True, help="object name or MJCF path")
-    fs.add_argument("--demos", type=int, default=3)
-    fs.add_argument("--seed", type=int, default=0)
+    fs.add_argument("--demos", type=int, default=3, help="demonstrations (the paper: 3)")
+    fs.add_argument("--seed", type=int, default=0, help="seed of the demonstrations")
     fs.set_defaults(func=cmd_fewshot)
 
     bl = sub.add_parser("baseline", help="train a baseline, run Task 1 / 2 with it (resumable)")

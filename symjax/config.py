@@ -287,3 +287,15 @@ def from_dict(d: dict[str, Any]) -> Config:
         return cls(**kwargs)
 
     return build(Config, d)
+
+
+def differences(old: dict, new: dict, prefix: str = "") -> list[str]:
+    """Dotted paths of the fields where two config dicts (`Config.to_dict`) differ, sorted."""
+    out = []
+    for key in sorted(set(old) | set(new)):
+        a, b, path = old.get(key), new.get(key), f"{prefix}{key}"
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += differences(a, b, path + ".")
+        elif a != b:
+            out.append(path)
+    return out

@@ -106,20 +106,6 @@ def effect_match(trained, demos: dict, candidates, seed_index: int = 0) -> Match
     return Match(candidates, mse, pos_cm, np.asarray(bits_to_int(za_bits)))
 
 
-def seen_symbols(trained, ds, seed_index: int = 0) -> dict[str, int]:
-    """Majority object symbol of each seen object over its training rows."""
-    from symjax.train.evaluate import symbols
-
-    rows = trained.splits.train
-    zo, _ = symbols(trained, ds, rows, seed_index)
-    obj = ds.arrays["object"][rows]
-    return {
-        name: int(np.bincount(zo[obj == j]).argmax())
-        for j, name in enumerate(ds.objects)
-        if (obj == j).any()
-    }
-
-
 def _home_depth(cfg: Config, obj: str) -> np.ndarray:
     from symjax.sim.depth import depth_images
 
@@ -148,7 +134,7 @@ def nearest_with_symbol(symbol: int, seen: dict[str, int], distance: dict[str, f
 
 
 def categorise(
-    cfg: Config, trained, ds, obj: str, n_demos: int = 3, seed: int = 0, backend: str = "auto"
+    cfg: Config, agent, obj: str, n_demos: int = 3, seed: int = 0, backend: str = "auto"
 ) -> dict:
     """Effect and visual symbols of `obj`, with the seen object each points to.
 
@@ -156,7 +142,7 @@ def categorise(
     effects under the same demonstration actions (replayed in simulation) are closest;
     nearest_seen_by_visual: among those carrying the visual symbol, the one with the closest
     object-encoder logits."""
-    seen = seen_symbols(trained, ds)
+    trained, seen = agent.trained, agent.seen_symbols
     demos = demonstrations(cfg, obj, n_demos, seed, backend)
     match = effect_match(trained, demos, sorted(set(seen.values())))
     norm = trained.norm

@@ -1,40 +1,65 @@
 """Table II and CNMP experiments and `symjax plan`, end to end on the debug preset (cpu backend)."""
 
+import numpy as np
 import pytest
 
 
 @pytest.fixture(scope="module")
 def setup(debug_run):
-    cfg, root, _, _ = debug_run
-    return cfg, root
+    return debug_run
 
 
 def test_table2_end_to_end(setup):
     from symjax.stages.table2 import main
 
-    cfg, root = setup
-    res = main(cfg, root / "ds", root / "t2", backend="cpu", progress=False)
+    cfg, root, _, agent = setup
+    res = main(cfg, agent, root / "t2", backend="cpu")
     for obj in cfg.plan.task_objects:
         e = res["task1_error_cm"][obj]["ours"]
         s = res["task2_success_pct"][obj]["ours"]
         assert 0 <= e["mean"] < 200 and len(e["runs"]) == cfg.plan.runs
         assert 0 <= s["mean"] <= 100
-    assert (root / "t2" / "agent" / "library.npz").exists()
+    assert (root / "t2" / "results.json").exists()
 
 
-def test_cnmp_experiment(setup):
+def test_cnmp_stage_builds_an_agent_that_loads_as_it_was(setup):
+    from symjax.act.agent import load_agent
     from symjax.stages.cnmp import main
 
-    cfg, root = setup
-    res = main(cfg, root / "ds", root / "t2", backend="cpu", progress=False)  # reuses the agent
+    cfg, root, ds, agent = setup
+    res, built = main(cfg, ds, agent.trained, root / "cnmp", backend="cpu", progress=False)
     assert 0 < res["trajectory_error_rad"] < 10
     assert 0 <= res["physical_effect_error_cm"] < 200
+    loaded = load_agent(root / "cnmp" / "agent", cfg)
+    np.testing.assert_array_equal(loaded.library.E, built.library.E)
+    assert loaded.seen_symbols == built.seen_symbols and set(loaded.seen_symbols) == set(ds.objects)
+    d, a = ds.arrays["depth"][:3], ds.arrays["actions"][:3]
+    np.testing.assert_allclose(
+        loaded.trained.predict(d, a)[0][0], built.trained.predict(d, a)[0][0]
+    )
+    traj = built.controller.trajectory(0, np.array([1, 2]), ds.arrays["init_pos"][:2], a[0, 0])
+    np.testing.assert_allclose(
+        loaded.controller.trajectory(0, np.array([1, 2]), ds.arrays["init_pos"][:2], a[0, 0]), traj
+    )
+
+
+def test_an_agent_of_another_config_or_a_missing_one_is_refused(setup, tmp_path):
+    import dataclasses
+
+    from symjax.act.agent import AgentError, load_agent
+
+    cfg, root, _, _ = setup
+    other = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, s_a=4))
+    with pytest.raises(AgentError, match="model.s_a"):
+        load_agent(root / "t2" / "agent", other)
+    with pytest.raises(AgentError, match="no agent"):
+        load_agent(tmp_path, cfg)
 
 
 def test_cli_plan(setup, capsys):
     from symjax.cli import main
 
-    cfg, root = setup
+    cfg, root, _, _ = setup
     args = [
         "plan",
         "--preset",
@@ -42,8 +67,8 @@ def test_cli_plan(setup, capsys):
         "--backend",
         "cpu",
         "--quiet",
-        "--data",
-        str(root / "ds"),
+        "--agent",
+        str(root / "t2" / "agent"),
         "--out",
         str(root / "t2"),
         "--plan.support-threshold",
@@ -60,8 +85,8 @@ def test_cli_plan(setup, capsys):
 def test_bit_ablation_end_to_end(setup):
     from symjax.stages.ablation import main
 
-    cfg, root = setup
-    res = main(cfg, root / "ds", root / "abl", backend="cpu", bits=(4, 5), progress=False)
+    cfg, root, ds, _ = setup
+    res = main(cfg, ds, root / "abl", backend="cpu", bits=(4, 5), progress=False)
     assert set(res["bit_ablation"]) == {"4", "5"}
     for r in res["bit_ablation"].values():
         assert r["plan_time_ms"] > 0 and set(r["task1_error_cm"]) == set(cfg.plan.task_objects)

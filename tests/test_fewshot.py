@@ -52,7 +52,7 @@ def test_user_object_file_end_to_end(trained_setup, tmp_path, capsys):
     cfg, root, ds, agent = trained_setup
     path = tmp_path / "pill.xml"
     path.write_text(CAPSULE)
-    res = categorise(cfg, agent.trained, ds, str(path), n_demos=2, backend="cpu")
+    res = categorise(cfg, agent, str(path), n_demos=2, backend="cpu")
     seen = res["seen_object_symbols"]
     assert set(seen) == set(ds.objects)
     assert res["effect_symbol"] in seen.values()
@@ -61,7 +61,7 @@ def test_user_object_file_end_to_end(trained_setup, tmp_path, capsys):
     assert len(res["demo_action_symbols"]) == 2
     assert all(np.isfinite(v) for v in res["replay_error_by_seen_object"].values())
     args = ["fewshot", "--preset", "debug", "--backend", "cpu", "--quiet"]
-    args += ["--data", str(root / "ds"), "--out", str(root / "t2"), "--demos", "2"]
+    args += ["--agent", str(root / "t2" / "agent"), "--out", str(root / "t2"), "--demos", "2"]
     assert main(args + ["--object", str(path), "--plan.support-threshold", "1"]) == 0
     assert "effect symbol" in capsys.readouterr().out
     assert (root / "t2" / "fewshot_pill.json").exists()
@@ -72,8 +72,8 @@ def test_user_object_file_end_to_end(trained_setup, tmp_path, capsys):
 def test_table3_end_to_end(trained_setup):
     from symjax.stages.table3 import main
 
-    cfg, root, _, _ = trained_setup
-    res = main(cfg, root / "ds", root / "t2", backend="cpu", progress=False)
+    cfg, root, _, agent = trained_setup
+    res = main(cfg, agent, root / "t2", backend="cpu")
     for obj in cfg.plan.novel_objects:
         assert set(res["task1_error_cm"][obj]) == {"ours", "visual"}
         for m in ("ours", "visual"):

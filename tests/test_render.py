@@ -72,7 +72,7 @@ def test_no_gl_prints_the_notice_and_exits_0(tmp_path):
     env = dict(os.environ, PYOPENGL_PLATFORM="none-such")
     env.pop("MUJOCO_GL", None)
     cmd = [sys.executable, "-m", "symjax.cli", "render", "--preset", "debug"]
-    cmd += ["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "out")]
+    cmd += ["--agent", str(tmp_path / "missing"), "--out", str(tmp_path / "out")]
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "no OpenGL (tried egl, osmesa): videos skipped"

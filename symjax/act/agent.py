@@ -1,23 +1,36 @@
-"""The acting agent of one trained effect network: its effect library and its CNMP controller."""
+"""The acting agent of one trained effect network: its effect library and its CNMP controller,
+built once from a training run and saved as a small self-contained folder that is loaded, never
+retrained, by every evaluation (the paper-scale agent ships with results/paper)."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
 from pathlib import Path
 
 import numpy as np
 
-from symjax.config import Config
+from symjax.config import Config, differences
 from symjax.data.dataset import Dataset
 from symjax.library import EffectLibrary, library_from_symbols
+
+AGENT_FORMAT = 1
+
+
+class AgentError(ValueError):
+    """An agent folder that is missing, damaged or made under another config."""
 
 
 @dataclasses.dataclass
 class Agent:
-    trained: object  # symjax.train.loop.Trained
+    trained: object  # symjax.train.loop.Trained (one seed when loaded)
     library: EffectLibrary
     controller: object  # symjax.train.cnmp_loop.Controller
     seed_index: int = 0
+    # the seen objects the network was trained on and the object symbol each has (majority over
+    # its training rows): few-shot categorisation names the nearest seen object by them
+    seen_symbols: dict = dataclasses.field(default_factory=dict)
 
 
 def build_agent(
@@ -45,7 +58,110 @@ def build_agent(
     controller = train_cnmp(
         cfg, ds.arrays["actions"][rows], np.asarray(gammas), out / "cnmp", progress=progress
     )
-    return Agent(trained, library, controller, seed_index)
+    obj = ds.arrays["object"][rows]
+    seen = {
+        n: int(np.bincount(zo[obj == j]).argmax())
+        for j, n in enumerate(ds.objects)
+        if (obj == j).any()
+    }
+    agent = Agent(trained, library, controller, seed_index, seen)
+    save_agent(agent, cfg, out)
+    return agent
+
+
+def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
+    """The agent as a folder: agent.json (format, config, seed, seen objects' symbols, the
+    normalisation statistics), library.npz, effect_net.npz (the one seed's network parameters) and
+    cnmp.npz (the controller's), all without pickle. -> the folder."""
+    import jax
+
+    from symjax.train.ckpt import save_arrays
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tr, ctl = agent.trained, agent.controller
+    seed_params = jax.tree.map(lambda x: x[agent.seed_index], tr.params)
+    agent.library.save(out / "library.npz")
+    save_arrays(out / "effect_net.npz", seed_params)
+    save_arrays(out / "cnmp.npz", ctl.params)
+    meta = {
+        "format": AGENT_FORMAT,
+        "config": cfg.to_dict(),
+        "variant": tr.variant,
+        "seed": int(tr.seeds[agent.seed_index]),
+        "seen_symbols": agent.seen_symbols,
+        "effect_norm": tr.norm.to_dict(),
+        "cnmp_norm": ctl.norm.to_dict(),
+    }
+    tmp = out / "agent.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=1, sort_keys=True))
+    os.replace(tmp, out / "agent.json")
+    return out
+
+
+def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
+    """The agent saved in folder `path` (no training). With `cfg`, the agent must have been made
+    under the same model, training and CNMP settings (AgentError names the first that differs)."""
+    from flax import nnx
+
+    from symjax.config import from_dict
+    from symjax.models.cnmp import CNMP
+    from symjax.train.ckpt import CheckpointError, load_arrays
+    from symjax.train.cnmp_loop import Controller, TrajNorm
+    from symjax.train.data import Norm
+    from symjax.train.loop import Trained, build_model
+
+    path = Path(path)
+    try:
+        meta = json.loads((path / "agent.json").read_text())
+    except FileNotFoundError:
+        raise AgentError(
+            f"{path} holds no agent (no agent.json): build one with the cnmp stage"
+        ) from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise AgentError(f"{path}/agent.json is unreadable ({exc})") from None
+    if meta.get("format") != AGENT_FORMAT:
+        raise AgentError(f"{path}: agent format {meta.get('format')} is not {AGENT_FORMAT}")
+    made = from_dict(meta["config"])
+    if cfg is not None:
+        diff = [
+            d
+            for sec in ("sim", "model", "train", "cnmp")
+            for d in differences(meta["config"][sec], cfg.to_dict()[sec], sec + ".")
+        ]
+        if diff:
+            raise AgentError(
+                f"{path} was made with other settings: {', '.join(diff[:4])} differ from this "
+                "config"
+            )
+    try:
+        model = build_model(made, meta["variant"], meta["seed"])
+        graphdef, params, rest = nnx.split(model, nnx.Param, ...)
+        params = load_arrays(path / "effect_net.npz", params)
+        params = jax_stack(params)
+        trained = Trained(
+            made, meta["variant"], (meta["seed"],), graphdef, params, rest,
+            Norm.from_dict(meta["effect_norm"]), None,
+        )  # fmt: skip
+        G = made.model.s_a + made.model.s_o + 3
+        c_graph, c_params, c_rest = nnx.split(CNMP(G, made.cnmp, nnx.Rngs(0)), nnx.Param, ...)
+        c_params = load_arrays(path / "cnmp.npz", c_params)
+        controller = Controller(
+            c_graph, c_params, c_rest, TrajNorm.from_dict(meta["cnmp_norm"]), made.sim.T,
+            made.model.s_o, made.model.s_a,
+        )  # fmt: skip
+        library = EffectLibrary.load(path / "library.npz")
+    except (CheckpointError, ValueError) as exc:
+        raise AgentError(f"{path}: {exc}") from None
+    return Agent(trained, library, controller, 0, meta["seen_symbols"])
+
+
+def jax_stack(tree):
+    """A leading seed axis of one on every leaf (the layout of Trained.params)."""
+    import jax
+    import jax.numpy as jnp
+
+    return jax.tree.map(lambda x: jnp.asarray(x)[None], tree)
 
 
 def train_agent(

@@ -3,25 +3,24 @@ against the same search calling the decoder at every node."""
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from symjax.config import Config, from_dict
+from symjax.config import Config
 from symjax.library import EffectLibrary
 
 
 def resolve_agent(
     cfg: Config, agent: str | Path | None, data: str | Path | None, progress: bool
 ) -> Path:
-    """The directory holding library.npz: `agent` itself or agent/agent (a `symjax plan` run).
-    When neither holds one, the preset's agent is trained into `agent` (default
-    runs/<preset>/plan) from `data` (default data/<preset>, collected first if absent)."""
+    """The agent folder: `agent` itself or agent/agent (a run's plan/ folder). When neither holds
+    one, the preset's agent is trained into `agent` (default runs/<preset>/plan) from `data`
+    (default data/<preset>, collected first if absent)."""
     run = Path(agent) if agent else Path("runs") / cfg.preset / "plan"
     for d in (run, run / "agent"):
-        if (d / "library.npz").exists():
+        if (d / "agent.json").exists():
             return d
     from symjax.act.agent import train_agent
 
@@ -32,51 +31,6 @@ def resolve_agent(
         collect(cfg, data, progress=progress)
     train_agent(cfg, data, run, progress=progress)
     return run / "agent"
-
-
-def load_trained(agent_dir: Path):
-    """(Trained, "") of the effect network `train_agent` built the agent from (agent/../ours,
-    restored as `train_variant` returns it), or (None, why not)."""
-    import jax
-    import orbax.checkpoint as ocp
-    from flax import nnx
-
-    from symjax.train.ckpt import restore, saved_tree
-    from symjax.train.data import Norm, Splits
-    from symjax.train.loop import Trained, build_model
-
-    run, cfg_file = agent_dir.parent / "ours", agent_dir / "cnmp" / "config.json"
-    need = (run / "ckpt" / "last", run / "norm.json", run / "splits.json", cfg_file)
-    missing = [p for p in need if not p.exists()]
-    if missing:
-        return None, "no trained effect network: " + ", ".join(str(p) for p in missing) + " absent"
-    cfg = from_dict(json.loads(cfg_file.read_text()))
-    last = ocp.CheckpointManager((run / "ckpt" / "last").resolve())
-    step = last.latest_step()
-    if step is None:
-        return None, f"{run / 'ckpt' / 'last'} holds no checkpoint"
-    seeds = int(saved_tree(last.directory, step)["best_val"].shape[0])
-    # shapes only (eval_shape), and one jit for the fixed non-parameter state: eager init would
-    # compile every initializer separately
-    graphdef, p1, _ = nnx.split(nnx.eval_shape(lambda: build_model(cfg, "ours", 0)), nnx.Param, ...)
-    rest = jax.jit(lambda: nnx.split(build_model(cfg, "ours", 0), nnx.Param, ...)[2])()
-    params = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds,) + x.shape, x.dtype), p1)
-    # only the parameters: the optimizer state is not needed to plan
-    template = {"params": params, "best_params": params, "best_val": np.zeros(seeds, np.float32)}
-    state = restore(last, step, template)
-    best = np.isfinite(np.asarray(state["best_val"])).all()
-    splits = json.loads((run / "splits.json").read_text())
-    trained = Trained(
-        cfg,
-        "ours",
-        tuple(cfg.train.seeds[:seeds]),
-        graphdef,
-        state["best_params"] if best else state["params"],
-        rest,
-        Norm.from_dict(json.loads((run / "norm.json").read_text())),
-        Splits(**{k: np.asarray(v) for k, v in splits.items()}),
-    )
-    return trained, ""
 
 
 def _timed(fn, *args):
@@ -241,21 +195,19 @@ def bench_plan(
     """Planner latency on the agent's library over the tests of `cfg` (its task objects,
     tests_per_object, run 0). Object symbols come from the agent's effect network; without it
     every object symbol with support is planned for, and the naive planner is not run."""
+    from symjax.act.agent import load_agent
     from symjax.act.run_tasks import object_symbol
     from symjax.planning.naive import DecoderEffects
 
     agent_dir = resolve_agent(cfg, agent, data, progress)
-    library = EffectLibrary.load(agent_dir / "library.npz")
-    trained, why = load_trained(agent_dir)
-    decoder, redecoded = None, None
-    if trained is not None:
-        m, norm = trained.model(0), trained.norm
-        s = trained.cfg.model
-        decoder, library, redecoded = _checked(
-            DecoderEffects(m, norm.effect_mean, norm.effect_std, s.s_o, s.s_a), library
-        )
-        if decoder is None:
-            why = "the effect network in the run dir does not decode to this library"
+    loaded = load_agent(agent_dir)
+    trained, library, why = loaded.trained, loaded.library, ""
+    m, norm, s = trained.model(0), trained.norm, trained.cfg.model
+    decoder, library, redecoded = _checked(
+        DecoderEffects(m, norm.effect_mean, norm.effect_std, s.s_o, s.s_a), library
+    )
+    if decoder is None:
+        why = "the agent's effect network does not decode to its library"
     if decoder is not None:
         z_o_of = {obj: [object_symbol(trained, obj, cfg)] for obj in cfg.plan.task_objects}
     else:

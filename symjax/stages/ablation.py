@@ -13,14 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from symjax.config import Config
-from symjax.data.dataset import load_dataset
 
 BITS = (4, 5, 6)
 
 
 def main(
     cfg: Config,
-    data: str | Path,
+    ds,
     out: str | Path,
     backend: str = "auto",
     bits=BITS,
@@ -33,7 +32,6 @@ def main(
     from symjax.train.loop import train_variant
 
     out = Path(out)
-    ds = load_dataset(data)
     res: dict = {}
     for s_a in bits:
         c = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, s_a=s_a))

@@ -49,15 +49,13 @@ def physical_effect_error_cm(cfg: Config, ds, agent, rows: np.ndarray, backend: 
 
 
 def main(
-    cfg: Config,
-    data: str | Path,
-    out: str | Path,
-    backend: str = "auto",
-    progress: bool = True,
+    cfg: Config, ds, trained, out: str | Path, backend: str = "auto", progress: bool = True,
     n_rows: int = 100,
-    train_dir: str | Path | None = None,
-) -> dict:
-    from symjax.act.agent import train_agent
+):  # fmt: skip
+    """Build the agent of seed 0 of the finished `trained` run into out/agent (library, CNMP)
+    and measure its controller on n_rows held-out interactions -> (results, agent); writes
+    out/cnmp_results.json."""
+    from symjax.act.agent import build_agent
     from symjax.models.bottleneck import int_to_bits
     from symjax.models.cnmp import gammas_from_symbols
     from symjax.sim.scene import HOME_CTRL
@@ -65,8 +63,7 @@ def main(
     from symjax.train.evaluate import symbols
 
     out = Path(out)
-    ds, agent = train_agent(cfg, data, out, progress, train_dir)
-    trained = agent.trained
+    agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
     test = trained.splits.test[:n_rows]
     zo, za = symbols(trained, ds, test)
     gam = gammas_from_symbols(
@@ -83,4 +80,4 @@ def main(
         "preset": cfg.preset,
     }
     (out / "cnmp_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
-    return res
+    return res, agent

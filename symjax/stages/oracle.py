@@ -25,9 +25,11 @@ def oracle_agents(cfg: Config, ds, agent) -> dict:
     """{"ik": (library, table), "oracle": (library, table)}: the libraries the two oracle rows plan
     over and what their action symbols stand for."""
     from symjax.act.oracle import data_library, symbol_table
+    from symjax.train.data import make_splits
     from symjax.train.evaluate import symbols
 
-    rows = agent.trained.splits.train
+    t = cfg.train
+    rows = make_splits(ds, t.test_size, t.val_fraction, t.split_seed).train
     a = ds.arrays
     _, za = symbols(agent.trained, ds, rows, agent.seed_index)
     ik = symbol_table(za, a["primitive"][rows], a["params"][rows], 2**cfg.model.s_a)
@@ -43,21 +45,16 @@ def oracle_agents(cfg: Config, ds, agent) -> dict:
 
 
 def main(
-    cfg: Config,
-    data: str | Path,
-    out: str | Path,
-    backend: str = "auto",
-    progress: bool = True,
-    train_dir: str | Path | None = None,
+    cfg: Config, ds, agent, out: str | Path, backend: str = "auto", progress: bool = True
 ) -> dict:
-    from symjax.act.agent import train_agent
+    """The two oracle rows for every task object, on the dataset `ds` the agent was trained on
+    -> out/oracle_results.json."""
     from symjax.act.oracle import IkController
     from symjax.act.run_tasks import object_symbol, run_tests
     from symjax.sim.scene import build_scene
     from symjax.stages.stats import summary
 
     out = Path(out)
-    ds, agent = train_agent(cfg, data, out, progress, train_dir)
     parts = oracle_agents(cfg, ds, agent)
     t1, t2, per_test = {}, {}, {"task1": {}, "task2": {}}
     for obj in cfg.plan.task_objects:

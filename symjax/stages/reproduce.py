@@ -4,7 +4,7 @@ report.md, figures/ and config.json.
 Stages and where they write (under --out):
   collect  data/                    the exploration dataset (resumes shard by shard)
   train    train/                   Table I: variants x seeds (resumes from checkpoints)
-  cnmp     plan/agent, plan/cnmp_results.json   library + CNMP of seed 0 of `ours`
+  cnmp     plan/agent, plan/cnmp_results.json   the agent: library + CNMP of seed 0 of `ours`
   tasks    plan/results.json        Table II, ours (Task 1 and Task 2 on the seen objects)
   oracle   plan/oracle_results.json  the same tests with exact-IK execution and recorded-mean
                                     libraries in place of the learned parts (the ceiling)
@@ -24,7 +24,7 @@ import shutil
 import time
 from pathlib import Path
 
-from symjax.config import Config
+from symjax.config import Config, differences
 
 STAGES = (
     "collect", "train", "cnmp", "tasks", "oracle", "fewshot", "baseline", "ablation", "videos",
@@ -46,18 +46,6 @@ def _write_json(path: Path, obj) -> None:
 _EXECUTION_ONLY = ("devices",)
 
 
-def config_differences(old: dict, new: dict, prefix: str = "") -> list[str]:
-    """Dotted paths of the fields where two config dicts differ, e.g. ["plan.runs"]."""
-    out = []
-    for key in sorted(set(old) | set(new)):
-        a, b, path = old.get(key), new.get(key), f"{prefix}{key}"
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += config_differences(a, b, path + ".")
-        elif a != b:
-            out.append(path)
-    return out
-
-
 def _check_config(cfg: Config, out: Path) -> None:
     """Refuse to resume into a directory made with a different config (every field but those
     that only say how it runs); record the resolved config there otherwise."""
@@ -67,7 +55,7 @@ def _check_config(cfg: Config, out: Path) -> None:
         old = json.loads(path.read_text())
         if old.get("collect", {}).get("backend") == "auto":  # written before it was resolved
             old["collect"]["backend"] = new["collect"]["backend"]
-        diff = [d for d in config_differences(old, new) if d not in _EXECUTION_ONLY]
+        diff = [d for d in differences(old, new) if d not in _EXECUTION_ONLY]
         if diff:
             first = diff[0]
             a, b = _field(old, first), _field(new, first)
@@ -86,25 +74,34 @@ def _field(d: dict, dotted: str):
 
 
 class Runner:
-    """Runs the stages of one reproduction in order, skipping those recorded as done."""
+    """Runs the stages of one reproduction in order, skipping those recorded as done. Stages after
+    `cnmp` load the run's agent (plan/agent); none of them trains it again."""
 
     def __init__(self, cfg: Config, out: Path, backend: str, progress: bool):
         self.cfg, self.out, self.backend, self.progress = cfg, out, backend, progress
         self.state_path = out / "stages.json"
         self.state = json.loads(self.state_path.read_text()) if self.state_path.exists() else {}
-        self._agent = None
+        self._agent = self._ds = None
 
     @property
     def data(self) -> Path:
         return self.out / "data"
 
+    def dataset(self):
+        if self._ds is None:
+            from symjax.data.dataset import load_dataset
+
+            self._ds = load_dataset(self.data)
+        return self._ds
+
     def agent(self):
         if self._agent is None:
-            from symjax.act.agent import train_agent
+            from symjax.act.agent import AgentError, load_agent
 
-            _, self._agent = train_agent(
-                self.cfg, self.data, self.out / "plan", self.progress, self.out / "train"
-            )
+            try:
+                self._agent = load_agent(self.out / "plan" / "agent", self.cfg)
+            except AgentError as exc:
+                raise StageError(f"{exc} (stage cnmp builds it)") from None
         return self._agent
 
     def run(self, stages) -> None:
@@ -142,53 +139,33 @@ class Runner:
 
     def stage_cnmp(self):
         from symjax.stages.cnmp import main
+        from symjax.train.loop import TrainingError, train_variant
 
-        main(
-            self.cfg,
-            self.data,
-            self.out / "plan",
-            self.backend,
-            self.progress,
-            train_dir=self.out / "train",
-        )
+        c, ds = self.cfg, self.dataset()
+        try:
+            trained = train_variant(
+                c, ds, "ours", self.out / "train" / "ours", seeds=c.train.seeds, load_only=True
+            )
+        except TrainingError as exc:
+            raise StageError(str(exc)) from None
+        _, self._agent = main(c, ds, trained, self.out / "plan", self.backend, self.progress)
 
     def stage_tasks(self):
         from symjax.stages.table2 import main
 
         t0 = time.perf_counter()
-        res = main(
-            self.cfg,
-            self.data,
-            self.out / "plan",
-            self.backend,
-            self.progress,
-            train_dir=self.out / "train",
-        )
+        res = main(self.cfg, self.agent(), self.out / "plan", self.backend)
         return {"plan_s": res["planner"]["total_s"], "tasks_s": time.perf_counter() - t0}
 
     def stage_oracle(self):
         from symjax.stages.oracle import main
 
-        main(
-            self.cfg,
-            self.data,
-            self.out / "plan",
-            self.backend,
-            self.progress,
-            train_dir=self.out / "train",
-        )
+        main(self.cfg, self.dataset(), self.agent(), self.out / "plan", self.backend, self.progress)
 
     def stage_fewshot(self):
         from symjax.stages.table3 import main
 
-        main(
-            self.cfg,
-            self.data,
-            self.out / "plan",
-            self.backend,
-            self.progress,
-            train_dir=self.out / "train",
-        )
+        main(self.cfg, self.agent(), self.out / "plan", self.backend)
 
     def stage_baseline(self):
         from symjax.stages.baseline import main
@@ -207,7 +184,7 @@ class Runner:
 
         main(
             self.cfg,
-            self.data,
+            self.dataset(),
             self.out / "ablation",
             self.backend,
             progress=self.progress,

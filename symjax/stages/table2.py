@@ -1,6 +1,6 @@
 """Table II: Task 1 (reposition) error and Task 2 (stack) success per seen object, ours, beside the
-paper's numbers. Trains (or resumes) the `ours` effect network, its library and CNMP, then plans
-and executes every test on the physics backend.
+paper's numbers. The agent of the run (library and CNMP, loaded) plans and executes every test on
+the physics backend.
 
 Stage `tasks` of `symjax reproduce`.
 Paper (ours): Task 1 error cube 4.49, block_x 4.78, block_y 5.82, block_z 5.17 cm;
@@ -19,20 +19,12 @@ from symjax.stages import paper
 from symjax.stages.paper import table
 
 
-def main(
-    cfg: Config,
-    data: str | Path,
-    out: str | Path,
-    backend: str = "auto",
-    progress: bool = True,
-    train_dir: str | Path | None = None,
-) -> dict:
-    from symjax.act.agent import train_agent
+def main(cfg: Config, agent, out: str | Path, backend: str = "auto") -> dict:
+    """Tasks 1 and 2 on every task object with the loaded `agent` -> out/results.json."""
     from symjax.act.run_tasks import object_symbol, run_tests
     from symjax.stages.stats import summary
 
     out = Path(out)
-    ds, agent = train_agent(cfg, data, out, progress, train_dir)
     t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
     plan_ms, expansions = [], []
     for obj in cfg.plan.task_objects:

@@ -19,16 +19,8 @@ from symjax.config import Config
 from symjax.stages import paper
 
 
-def main(
-    cfg: Config,
-    data: str | Path,
-    out: str | Path,
-    backend: str = "auto",
-    progress: bool = True,
-    train_dir: str | Path | None = None,
-    objects=None,
-) -> dict:
-    from symjax.act.agent import train_agent
+def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=None) -> dict:
+    """Categorise every novel object and run both tasks with each symbol -> fewshot_results.json."""
     from symjax.act.run_tasks import run_tests
     from symjax.fewshot import categorise
     from symjax.sim.objects import resolve_object
@@ -36,12 +28,11 @@ def main(
 
     out = Path(out)
     objects = list(objects or cfg.plan.novel_objects)
-    names = [resolve_object(o).name for o in objects]  # unknown objects fail before training
-    ds, agent = train_agent(cfg, data, out, progress, train_dir)
+    names = [resolve_object(o).name for o in objects]  # unknown objects fail before any work
     fewshot, t1, t2, pvals = {}, {}, {}, {"task1": {}, "task2": {}}
     per_test = {"task1": {}, "task2": {}}
     for obj, name in zip(objects, names, strict=True):
-        cat = categorise(cfg, agent.trained, ds, obj, cfg.plan.fewshot_demos, backend=backend)
+        cat = categorise(cfg, agent, obj, cfg.plan.fewshot_demos, backend=backend)
         fewshot[name] = cat
         runs = {}
         for method, z_o in (("ours", cat["effect_symbol"]), ("visual", cat["visual_symbol"])):

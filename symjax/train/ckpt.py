@@ -82,3 +82,28 @@ def _conform(template, saved, where: str):
             a = np.asarray(a)
         out.append(a)
     return jax.tree_util.tree_unflatten(treedef, out)
+
+
+def save_arrays(path: str | Path, tree) -> Path:
+    """A tree of arrays as one .npz (no pickle), each leaf under its path ('a/0/b'); atomic."""
+    import os
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **{k: np.asarray(v) for k, v in _by_path(tree).items()})
+    os.replace(tmp, path)
+    return path
+
+
+def load_arrays(path: str | Path, template):
+    """The arrays of `save_arrays` in the structure of `template` (matched by path, shapes
+    checked: CheckpointError names the first leaf that is missing or differs)."""
+    try:
+        with np.load(Path(path), allow_pickle=False) as f:
+            saved = {k: f[k] for k in f.files}
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no such file") from None
+    except Exception as exc:  # a damaged zip
+        raise CheckpointError(f"{path}: unreadable ({exc})") from None
+    return _conform(template, saved, str(path))

@@ -153,11 +153,13 @@ def train_variant(
     seeds=None,
     progress: bool = True,
     stop_after: int | None = None,
+    load_only: bool = False,
 ) -> Trained:
     """Train `variant` for every seed side by side (vmap), resuming from out/ckpt/last if present.
 
     Writes out/metrics.jsonl (one line per epoch), out/norm.json, out/ckpt/{last,best}.
-    stop_after: end after this many epochs in this call (tests of resumption).
+    stop_after: end after this many epochs in this call (tests of resumption). load_only: the run
+    must be finished already (TrainingError otherwise): an evaluation loads, it never trains.
     """
     seeds = tuple(seeds or cfg.train.seeds)
     out = Path(out)
@@ -239,6 +241,12 @@ def train_variant(
     end = cfg.train.epochs if stop_after is None else min(cfg.train.epochs, start + stop_after)
     if stopped(cfg, since_best):  # a resumed run that stopped early is finished
         end = start
+    if load_only and start < end:
+        raise TrainingError(
+            f"{out} holds no finished {variant} network ("
+            + (f"training stopped at epoch {start} of {end}" if start else "none trained")
+            + "): run the train stage first"
+        )
     bar = tqdm(
         range(start, end),
         initial=start,
