@@ -89,8 +89,9 @@ def run_tests(
 ) -> dict:
     """Every run (seed 0..runs-1) of `cfg.plan.tests_per_object` tests of each task on `obj`.
 
-    -> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool, "replans": [f],
-    "plan_ms": [f], "episodes": {task: episodes of run 0}} (task keys only for `tasks`)."""
+    -> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool, "task1_steps" /
+    "task2_steps": [runs, n] steps executed (0: the plan was empty), "replans": [f], "plan_ms": [f],
+    "episodes": {task: episodes of run 0}} (task keys only for `tasks`)."""
     out: dict = {"replans": [], "plan_ms": [], "episodes": {}}
     for run in range(cfg.plan.runs):
         for task in tasks:
@@ -109,11 +110,14 @@ def run_tests(
                 out.setdefault("task1_errors_cm", []).append(r["errors_cm"])
             else:
                 out.setdefault("task2_success", []).append(r["success"])
+            # a test whose first plan is empty executes no step: the robot did nothing
+            steps = [len(ep.executed) for ep in r["episodes"]]
+            out.setdefault(f"task{task}_steps", []).append(steps)
             out["replans"] += r["replans"].tolist()
             out["plan_ms"] += [t for ep in r["episodes"] for t in ep.plan_ms]
             if run == 0:
                 out["episodes"][task] = r["episodes"]
-    for key in ("task1_errors_cm", "task2_success"):
+    for key in ("task1_errors_cm", "task2_success", "task1_steps", "task2_steps"):
         if key in out:
             out[key] = np.stack(out[key])
     return out

@@ -57,6 +57,7 @@ def main(
     out = Path(out)
     parts = oracle_agents(cfg, ds, agent)
     t1, t2, per_test = {}, {}, {"task1": {}, "task2": {}}
+    empty = {"task1": {}, "task2": {}}  # per object, method and run: tests whose plan was empty
     for obj in cfg.plan.task_objects:
         half = build_scene(obj).half_extent
         visual = object_symbol(agent.trained, obj, cfg)
@@ -71,6 +72,9 @@ def main(
             t2.setdefault(obj, {})[method] = summary(100.0 * r["task2_success"].mean(axis=1))
             per_test["task1"].setdefault(obj, {})[method] = r["task1_errors_cm"].round(3).tolist()
             per_test["task2"].setdefault(obj, {})[method] = r["task2_success"].tolist()
+            for task in empty:
+                n_empty = (r[f"{task}_steps"] == 0).sum(axis=1).tolist()
+                empty[task].setdefault(obj, {})[method] = n_empty
             if progress:
                 print(
                     f"[oracle] {obj:<8} {method:<7} task 1 {t1[obj][method]['mean']:6.2f} cm  "
@@ -83,6 +87,7 @@ def main(
         "task1_error_cm": t1,
         "task2_success_pct": t2,
         "per_test": per_test,
+        "empty_plans": empty,
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
     }

@@ -26,6 +26,7 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto") -> dict:
 
     out = Path(out)
     t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
+    empty = {"task1": {}, "task2": {}}  # per object and run: tests whose plan was empty
     plan_ms, expansions = [], []
     for obj in cfg.plan.task_objects:
         z_o = object_symbol(agent.trained, obj, cfg)
@@ -34,6 +35,8 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto") -> dict:
         t2[obj] = {"ours": summary(100.0 * r["task2_success"].mean(axis=1))}
         per_test["task1"][obj] = {"ours": r["task1_errors_cm"].round(3).tolist()}
         per_test["task2"][obj] = {"ours": r["task2_success"].tolist()}
+        for task in empty:
+            empty[task][obj] = {"ours": (r[f"{task}_steps"] == 0).sum(axis=1).tolist()}
         plan_ms += r["plan_ms"]
         expansions += [e.plan.expansions for eps in r["episodes"].values() for e in eps]
         detail[obj] = {
@@ -58,6 +61,7 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto") -> dict:
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
         "per_test": per_test,
+        "empty_plans": empty,
         "detail": detail,
         "planner": {
             "median_ms": float(np.median(plan_ms)),

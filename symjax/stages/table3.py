@@ -31,6 +31,7 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=Non
     names = [resolve_object(o).name for o in objects]  # unknown objects fail before any work
     fewshot, t1, t2, pvals = {}, {}, {}, {"task1": {}, "task2": {}}
     per_test = {"task1": {}, "task2": {}}
+    empty = {"task1": {}, "task2": {}}  # per object, method and run: tests whose plan was empty
     for obj, name in zip(objects, names, strict=True):
         cat = categorise(cfg, agent, obj, cfg.plan.fewshot_demos, backend=backend)
         fewshot[name] = cat
@@ -49,6 +50,10 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=Non
             m: r["task1_errors_cm"].round(3).tolist() for m, r in runs.items()
         }
         per_test["task2"][name] = {m: r["task2_success"].tolist() for m, r in runs.items()}
+        for task in empty:
+            empty[task][name] = {
+                m: (r[f"{task}_steps"] == 0).sum(axis=1).tolist() for m, r in runs.items()
+            }
         pvals["task1"][name] = paired_t_pvalue(
             runs["ours"]["task1_errors_cm"].ravel(), runs["visual"]["task1_errors_cm"].ravel()
         )
@@ -64,6 +69,7 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=Non
         "task2_success_pct": t2,
         "visual_vs_effect_pvalues": pvals,
         "per_test": per_test,
+        "empty_plans": empty,
         "paper": {**paper.by_object(paper.FEWSHOT_OBJECTS), "fewshot": paper.FEWSHOT},
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
