@@ -351,14 +351,19 @@ SPLIT_TOL = 1e-6
 
 def test_cpu_engine_continues_a_rollout_split_in_two(cube_plans):
     """The push and the grasp in two runs, the second from the first's final qpos, qvel and
-    solver warm start and ramping from its last command, match one run of the whole; starting
-    the second at rest does not, nor, at a contact onset (the push's at 25-27), leaving out the
-    warm start. (Where MuJoCo's 10 Newton iterations stop short of convergence the warm start
-    recovered from the velocity change is inexact, Rollout.qacc_warmstart: over 49 splits of 12
-    interactions each, the cube stayed within 2e-7 m of one run, block_z within 6 mm.)"""
+    solver warm start and ramping from its last command, match one run of the whole. Restarted
+    at rest instead, the tool lags the whole run in the first control interval after the split:
+    a position servo accelerates from zero while its target moves on, so the lag is a sizeable
+    part of the distance the tool covers in that interval (10-60 % in these plans; asserted
+    > 5 %, i.e. millimetres, where rounding moves it by nanometres). (The warm start matters at
+    contact onsets, where MuJoCo's 10 Newton iterations stop short of convergence; how much it
+    changes the outcome there is a solver detail that differs between CPUs, so it is not
+    asserted. The recovered warm start is inexact there too, Rollout.qacc_warmstart: over 49
+    splits of 12 interactions each, the cube stayed within 2e-7 m of one run, block_z within
+    6 mm.)"""
     scene, engine, qpos0, ctrl = cube_plans
     whole = engine.run(qpos0, ctrl)
-    no_warm = []
+    tcp_whole = scene.sensor(whole.sensordata, "tcp_pos")
     for split in (8, 21, 25, 27, 36):  # approach, contacts and grasp, carry
         a = engine.run(qpos0, ctrl[:, :split])
         kw = {"qvel": a.qvel, "prev_ctrl": ctrl[:, split - 1]}
@@ -369,9 +374,11 @@ def test_cpu_engine_continues_a_rollout_split_in_two(cube_plans):
         got, want = (scene.sensor(x, "object_pos") for x in (sens, whole.sensordata))
         np.testing.assert_allclose(got, want, atol=SPLIT_TOL)
         at_rest = engine.run(a.qpos, ctrl[:, split:])
-        assert np.abs(at_rest.qpos - whole.qpos).max() > 100 * SPLIT_TOL
-        no_warm.append(np.abs(engine.run(a.qpos, ctrl[:, split:], **kw).qpos - whole.qpos).max())
-    assert max(no_warm) > 100 * SPLIT_TOL  # MuJoCo's Newton solver depends on its warm start
+        moved = np.linalg.norm(tcp_whole[:, split] - tcp_whole[:, split - 1], axis=-1)
+        first = scene.sensor(at_rest.sensordata, "tcp_pos")[:, 0]
+        lag = np.linalg.norm(first - tcp_whole[:, split], axis=-1)
+        assert (moved > 1e-3).all()  # the arm is moving at every split
+        assert (lag > 0.05 * moved).all(), (split, lag, moved)
     lifted = scene.sensor(whole.sensordata, "object_pos")[1, :, 2] - qpos0[1, scene.obj_qpos + 2]
     assert lifted.max() > 0.04  # the grasp lifted the cube: contacts mattered
 
