@@ -11,6 +11,9 @@ import numpy as np
 from symjax.config import Config
 from symjax.stages import paper
 
+CHART = "planning_tables.png"  # Tables II and III as bars, in out/figures/
+CURVES = "learning_curves.png"
+
 
 def _read(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
@@ -21,15 +24,21 @@ def _merge_methods(dest: dict, src: dict | None, key: str) -> None:
         dest.setdefault(obj, {}).update(methods)
 
 
-def _task_pvalues(per_tests: list[dict | None]) -> dict:
+def _per_test(sources: list[dict | None], field: str = "per_test") -> dict:
+    """{"task1" | "task2": {object: {method: values}}} of the stages' `field` (per_test:
+    [runs][tests] values; empty_plans: [runs] counts), merged over the stages."""
+    merged: dict = {"task1": {}, "task2": {}}
+    for src in sources:
+        for task in merged:
+            for obj, methods in ((src or {}).get(field, {}).get(task) or {}).items():
+                merged[task].setdefault(obj, {}).update(methods)
+    return merged
+
+
+def _task_pvalues(merged: dict) -> dict:
     """Ours vs Diffusion Policy on matched tests: paired t (Task 1), McNemar (Task 2)."""
     from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
 
-    merged = {"task1": {}, "task2": {}}
-    for pt in per_tests:
-        for task in merged:
-            for obj, methods in ((pt or {}).get(task) or {}).items():
-                merged[task].setdefault(obj, {}).update(methods)
     out = {"task1": {}, "task2": {}}
     for task, test in (("task1", paired_t_pvalue), ("task2", mcnemar_pvalue)):
         for obj, m in merged[task].items():
@@ -38,6 +47,52 @@ def _task_pvalues(per_tests: list[dict | None]) -> dict:
                 if a.shape == b.shape:
                     out[task][obj] = test(a, b)
     return {k: v for k, v in out.items() if v}
+
+
+def _annotate(tables: dict, per_test: dict, empty: dict) -> None:
+    """Put into each summary {mean, std, runs} of tables ({"task1_error_cm" |
+    "task2_success_pct": {object: {method: summary}}}) its 95 % interval over the tests (n, ci95)
+    and, where the stage recorded it, how many tests had an empty plan (empty_plans)."""
+    from symjax.stages.stats import error_interval, success_interval
+
+    for task, key, interval in (
+        ("task1", "task1_error_cm", error_interval),
+        ("task2", "task2_success_pct", success_interval),
+    ):
+        for obj, methods in tables.get(key, {}).items():
+            for m, d in methods.items():
+                values = per_test[task].get(obj, {}).get(m)
+                if values is not None and np.size(values):
+                    d.update(interval(values))
+                counts = empty[task].get(obj, {}).get(m)
+                if counts is not None:
+                    d["empty_plans"] = int(np.sum(counts))
+
+
+def _seed_interval(d: dict) -> dict:
+    """Table I's summary with n (seeds) and, from two seeds on, a Student-t interval over them
+    (the stage keeps no per-sample errors)."""
+    from symjax.stages.stats import t_interval
+
+    ci = t_interval(d["runs"])
+    return d | {"n": len(d["runs"])} | ({"ci95": list(ci)} if ci else {})
+
+
+def _do_nothing(cfg: Config, objects: list[str]) -> dict:
+    """The do-nothing summaries of the objects that resolve to a scene (an object given as an
+    MJCF path is known here only by its name, so it has no do-nothing row)."""
+    from symjax.sim.objects import ObjectError, resolve_object
+    from symjax.stages.do_nothing import main
+
+    known = []
+    for o in objects:
+        try:
+            resolve_object(o)
+            known.append(o)
+        except ObjectError:
+            pass
+    res = main(cfg, known) if known else {}
+    return {k: res[k] for k in ("task1_error_cm", "task2_success_pct")} if res else {}
 
 
 def _device() -> str:
@@ -70,20 +125,25 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
         "device": device or _device(),
     }
     if train:
-        res["effect_error_cm"] = train["effect_error_cm"]
+        res["effect_error_cm"] = {v: _seed_interval(d) for v, d in train["effect_error_cm"].items()}
         res["effect_error_pvalues"] = train["effect_error_pvalues"]
         for key in ("effect_mae_cm", "per_seed"):
             if key in train:
                 res[key] = train[key]
+        if "effect_mae_cm" in res:
+            res["effect_mae_cm"] = {v: _seed_interval(d) for v, d in res["effect_mae_cm"].items()}
     t1, t2 = {}, {}
     for src in (tasks, fewshot, dp):
         _merge_methods(t1, src, "task1_error_cm")
         _merge_methods(t2, src, "task2_success_pct")
+    per_test = _per_test([tasks, fewshot, dp])
+    empty = _per_test([tasks, fewshot, oracle], "empty_plans")
+    _annotate({"task1_error_cm": t1, "task2_success_pct": t2}, per_test, empty)
     if t1:
         res["task1_error_cm"] = t1
     if t2:
         res["task2_success_pct"] = t2
-    pv = _task_pvalues([(s or {}).get("per_test") for s in (tasks, fewshot, dp)])
+    pv = _task_pvalues(per_test)
     if pv:
         res["task_pvalues"] = pv
     if oracle:
@@ -91,6 +151,12 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
             key: {o: {m: d["mean"] for m, d in ms.items()} for o, ms in oracle[key].items()}
             for key in ("task1_error_cm", "task2_success_pct")
         }
+        stats = {key: oracle[key] for key in ("task1_error_cm", "task2_success_pct")}
+        _annotate(stats, _per_test([oracle]), empty)
+        res["oracle_ceiling_stats"] = stats
+    objects = list(dict.fromkeys([*t1, *t2]))
+    if objects:
+        res["do_nothing"] = _do_nothing(cfg, objects)
     if ablation:
         res["bit_ablation"] = ablation["bit_ablation"]
     if fewshot:
@@ -120,30 +186,45 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
         timing["total"] = sum(s["seconds"] for s in stages.values() if s.get("done"))
         res["timing_s"] = timing
     figures = copy_figures(out)
-    res["figures"] = figures
+    res["figures"] = figures + _report_figures(res, out, objects)
     res["videos"] = (stages.get("videos") or {}).get("videos", [])
     _write_json(out / "results.json", res)
     (out / "report.md").write_text(render_report(res, train, cnmp, fewshot))
     return res
 
 
-def _ms(d: dict | None, scale: float = 1.0, digits: int = 2) -> str:
-    if not d:
-        return "—"
-    s = f"{d['mean'] * scale:.{digits}f} ± {d['std'] * scale:.{digits}f}"
-    return s + (f" (n={len(d['runs'])})" if len(d.get("runs", [])) > 1 else "")
+def _report_figures(res: dict, out: Path, objects: list[str]) -> list[str]:
+    """The report's own figures in out/figures/: the Tables II/III chart, the learning curves."""
+    from symjax.stages.figures import learning_curves, planning_chart
+
+    try:
+        made = [
+            planning_chart(res, objects, out / "figures" / CHART),
+            learning_curves(out, out / "figures" / CURVES),
+        ]
+    except ImportError as exc:  # matplotlib missing (e.g. a bare GPU box): numbers still count
+        print(f"report figures skipped: {exc}")
+        return []
+    return [p.name for p in made if p is not None]
 
 
-def _mean(d: dict | None, digits: int = 2) -> str:
-    return "—" if not d else f"{d['mean']:.{digits}f}"
-
-
-def _p(x) -> str:
-    return "—" if x is None else f"{x:.3g}"
+FIGURE_NOTES = {
+    CHART: "Tables II and III as bars: every method, do nothing and the paper per object; error "
+    "bars are the 95 % intervals over the tests (Student t for Task 1, Wilson for Task 2).",
+    CURVES: "Learning curves of every trained model of the run (effect networks per variant, seed "
+    "and action-bit setting, the CNMPs, the Diffusion Policy): train solid, validation dashed.",
+}
 
 
 def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dict | None) -> str:
     """The paper's tables with the paper's numbers beside ours (markdown)."""
+    from symjax.stages.report_tables import (
+        fewshot_table,
+        p_value,
+        planning_table,
+        seed_cell,
+        seed_table,
+    )
 
     L = [
         f"# symjax reproduction — preset `{res['preset']}`",
@@ -156,7 +237,8 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
         L += ["## Table I — position-effect prediction error (cm)", ""]
         L += [
             "L1 norm over xyz, mean over samples and time (the paper's equation); the per-element "
-            "mean absolute error is a third of it.",
+            "mean absolute error is a third of it. Ours: mean ± std over seeds with a 95 % "
+            "Student-t interval over them; one seed has no spread to show.",
             "",
             "| variant | paper | ours | p (paired t, vs ours) | ours, per-element MAE |",
             "| --- | ---: | ---: | ---: | ---: |",
@@ -165,11 +247,9 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
             ours = res["effect_error_cm"].get(v)
             p = res["effect_error_pvalues"].get(v)
             mae = res.get("effect_mae_cm", {}).get(v)
-            L.append(
-                f"| {v} | {m:.2f} ± {s:.3f} | {_ms(ours, digits=2)} | {_p(p)} | "
-                f"{_ms(mae, digits=2)} |"
-            )
-        L += _seed_table(res.get("per_seed", {}))
+            L.append(f"| {v} | {m:.2f} ± {s:.3f} | {seed_cell(ours)} | {p_value(p)} | "
+                     f"{seed_cell(mae)} |")  # fmt: skip
+        L += seed_table(res.get("per_seed", {}))
         sym = (train or {}).get("symbols", {}).get("ours")
         if sym:
             L += [
@@ -194,49 +274,24 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
         ]
     seen = [o for o in res.get("task1_error_cm", {}) if o in paper.SEEN or o == "ball"]
     if seen:
-        L += _planning_table(
-            "Table II — planning on seen objects",
-            res,
-            seen,
-            {
-                "ours": (paper.TASK1_CM["ours"], paper.TASK2_PCT["ours"]),
-                "dp": (paper.TASK1_CM["diffusion_policy"], paper.TASK2_PCT["diffusion_policy"]),
-            },
-        )
-    if "oracle_ceiling" in res:
-        L += _oracle_table(res)
+        L += planning_table("Table II — planning on seen objects", res, seen)
+        if "oracle_ceiling_stats" in res:
+            L += [
+                "The ceiling rows use the same tests, planner and success rule. *IK execution*: "
+                "the agent's library, each action symbol executed by exact inverse kinematics as "
+                "the exploration primitive it stands for (what the CNMP costs). *Recorded-mean "
+                "oracle*: a library of the recorded interactions' mean effects per primitive, "
+                "direction sector and lift band, executed by exact IK (what planning over "
+                "averaged effects reaches).",
+                "",
+            ]
     novel = [o for o in res.get("task1_error_cm", {}) if o in (fewshot or {}).get("fewshot", {})]
     if novel:
-        both = {
-            "ours": (paper.TASK1_CM["ours"], paper.TASK2_PCT["ours"]),
-            "dp": (paper.TASK1_CM["diffusion_policy"], paper.TASK2_PCT["diffusion_policy"]),
-        }
-        L += _planning_table("Table III — planning on novel objects (few-shot)", res, novel, both)
-        L += ["## Few-shot categorisation and visual-vs-effect", ""]
-        L += [
-            "| object | effect symbol (nearest seen) | visual symbol (nearest seen) "
-            "| paper effect / visual | Task 1 effect / visual (cm), p "
-            "| Task 2 effect / visual (%), p |",
-            "| --- | --- | --- | --- | --- | --- |",
-        ]
-        pv = res.get("visual_vs_effect_pvalues", {})
-        for o in novel:
-            f = res["fewshot"][o]
-            pp = paper.FEWSHOT.get(o)
-            paper_s = (
-                f"{pp['nearest_seen_by_effect']} / {pp['nearest_seen_by_visual']}" if pp else "—"
-            )
-            a1 = res["task1_error_cm"].get(o, {})
-            a2 = res.get("task2_success_pct", {}).get(o, {})
-            L.append(
-                f"| {o} | {f['effect_symbol']} ({f['nearest_seen_by_effect']}) | "
-                f"{f['visual_symbol']} ({f['nearest_seen_by_visual']}) | {paper_s} | "
-                f"{_mean(a1.get('ours'))} / {_mean(a1.get('visual'))}, "
-                f"p={_p(pv.get('task1', {}).get(o))} | "
-                f"{_mean(a2.get('ours'), 0)} / {_mean(a2.get('visual'), 0)}, "
-                f"p={_p(pv.get('task2', {}).get(o))} |"
-            )
-        L.append("")
+        L += planning_table("Table III — planning on novel objects (few-shot)", res, novel)
+    if CHART in res.get("figures", []):
+        L += [f"Both tables as a chart: [{CHART}](figures/{CHART}).", ""]
+    if novel:
+        L += fewshot_table(res, novel)
     if "bit_ablation" in res:
         ab = res["bit_ablation"]
         objs = list(next(iter(ab.values()))["task1_error_cm"])
@@ -262,86 +317,8 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
         L.append("")
     if res.get("figures") or res.get("videos"):
         L += ["## Figures and videos", ""]
-        L += [f"![{f}](figures/{f})" for f in res.get("figures", [])]
+        for f in res.get("figures", []):
+            L += [f"![{f}](figures/{f})", *([FIGURE_NOTES[f]] if f in FIGURE_NOTES else []), ""]
         L += [f"- [{v}]({v})" for v in res.get("videos", [])]
         L.append("")
     return "\n".join(L)
-
-
-def _seed_table(per_seed: dict) -> list[str]:
-    """One row per variant and seed: error, symbols in use, whether stage 1 collapsed."""
-    if not per_seed:
-        return []
-    L = [
-        "",
-        "| variant | seed | error (cm) | object symbols | action codes per primitive "
-        "(push / pick-X / pick-Y) | stage 1 collapsed |",
-        "| --- | ---: | ---: | ---: | --- | --- |",
-    ]
-    for v, seeds in per_seed.items():
-        for d in seeds:
-            codes = " / ".join(str(n) for n in d["action_codes_per_primitive"].values())
-            L.append(
-                f"| {v} | {d['seed']} | {d['effect_error_cm']:.2f} | "
-                f"{d['distinct_object_symbols']} | {codes} | "
-                f"{'yes' if d['stage1']['collapsed'] else 'no'} |"
-            )
-    return L
-
-
-def _oracle_table(res: dict) -> list[str]:
-    """The agent beside its oracle ceilings, per seen object (means over runs)."""
-    oc = res["oracle_ceiling"]
-    L = [
-        "## Planning ceiling: the agent beside oracle parts",
-        "",
-        "Same tests, planner and success rule. *IK*: the agent's library, each action symbol "
-        "executed by exact inverse kinematics as the exploration primitive it stands for (what "
-        "the CNMP costs). *Oracle*: a library of the recorded interactions' mean effects per "
-        "primitive, direction sector and lift band, executed by exact IK (what planning over "
-        "averaged effects reaches).",
-        "",
-        "| object | Task 1 ours / IK / oracle (cm) | Task 2 ours / IK / oracle (%) |",
-        "| --- | ---: | ---: |",
-    ]
-    for o, ms in oc["task1_error_cm"].items():
-        ours1 = res.get("task1_error_cm", {}).get(o, {}).get("ours")
-        ours2 = res.get("task2_success_pct", {}).get(o, {}).get("ours")
-        t2 = oc["task2_success_pct"].get(o, {})
-
-        def f(x, d):
-            return "—" if x is None else f"{x:.{d}f}"
-
-        L.append(
-            f"| {o} | {f(ours1 and ours1['mean'], 2)} / {f(ms.get('ik'), 2)} / "
-            f"{f(ms.get('oracle'), 2)} | {f(ours2 and ours2['mean'], 0)} / {f(t2.get('ik'), 0)} "
-            f"/ {f(t2.get('oracle'), 0)} |"
-        )
-    L.append("")
-    return L
-
-
-def _planning_table(title: str, res: dict, objs: list[str], ref: dict) -> list[str]:
-    t1, t2 = res["task1_error_cm"], res["task2_success_pct"]
-    pv = res.get("task_pvalues", {})
-    L = [f"## {title}", ""]
-    L += [
-        "| object | Task 1 paper DP / ours (cm) | Task 1 DP, ours (cm) | p | "
-        "Task 2 paper DP / ours (%) | Task 2 DP, ours (%) | p |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-
-    def pp(table, o):
-        return "—" if o not in table else f"{table[o]:.2f}"
-
-    for o in objs:
-        L.append(
-            f"| {o} | {pp(ref['dp'][0], o)} / {pp(ref['ours'][0], o)} | "
-            f"{_ms(t1[o].get('diffusion_policy'))}, {_ms(t1[o].get('ours'))} | "
-            f"{_p(pv.get('task1', {}).get(o))} | "
-            f"{pp(ref['dp'][1], o)} / {pp(ref['ours'][1], o)} | "
-            f"{_ms(t2.get(o, {}).get('diffusion_policy'), digits=1)}, "
-            f"{_ms(t2.get(o, {}).get('ours'), digits=1)} | {_p(pv.get('task2', {}).get(o))} |"
-        )
-    L.append("")
-    return L

@@ -1,0 +1,184 @@
+"""Markdown rows of report.md's tables: a value with its 95 % interval, one row per method."""
+
+from __future__ import annotations
+
+from symjax.stages import paper
+
+# (method, label) in the order Tables II and III list them under each object
+METHODS = (
+    ("ours", "ours"),
+    ("visual", "ours, visual symbol"),
+    ("ik", "ours, IK execution (ceiling)"),
+    ("oracle", "recorded-mean oracle (ceiling)"),
+    ("diffusion_policy", "Diffusion Policy"),
+    ("do_nothing", "do nothing"),
+)
+PAPER_METHOD = {"ours": "ours", "diffusion_policy": "diffusion_policy"}
+KEYS = ("task1_error_cm", "task2_success_pct")
+
+
+def p_value(x) -> str:
+    return "—" if x is None else f"{x:.3g}"
+
+
+def mean(d: dict | None, digits: int = 2) -> str:
+    return "—" if not d else f"{d['mean']:.{digits}f}"
+
+
+def cell(d: dict | None, digits: int = 2, n: int | None = None) -> str:
+    """`mean [lo, hi]` (95 % interval over the tests), the spread over runs where there are
+    several, and n where it is not the table's `n`; a single run without per-test values shows
+    its mean alone: a std of one value would read as no spread."""
+    if not d:
+        return "—"
+    s = f"{d['mean']:.{digits}f}"
+    if "ci95" in d:
+        lo, hi = d["ci95"]
+        s += f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+    runs = len(d.get("runs", []))
+    if runs > 1:
+        s += f", sd {d['std']:.{digits}f} over {runs} runs"
+    elif "ci95" not in d:
+        s += " (1 run)"
+    if "n" in d and d["n"] != n:
+        s += f" (n={d['n']})"
+    return s
+
+
+def seed_cell(d: dict | None, digits: int = 2) -> str:
+    """Table I: `mean ± std [lo, hi] (k seeds)`, or `mean (1 seed)` (no spread to show)."""
+    if not d:
+        return "—"
+    k = len(d.get("runs", []))
+    if k < 2:
+        return f"{d['mean']:.{digits}f} (1 seed)"
+    s = f"{d['mean']:.{digits}f} ± {d['std']:.{digits}f}"
+    if "ci95" in d:
+        s += f" [{d['ci95'][0]:.{digits}f}, {d['ci95'][1]:.{digits}f}]"
+    return s + f" ({k} seeds)"
+
+
+def seed_table(per_seed: dict) -> list[str]:
+    """One row per variant and seed: error, symbols in use, whether stage 1 collapsed."""
+    if not per_seed:
+        return []
+    L = [
+        "",
+        "| variant | seed | error (cm) | object symbols | action codes per primitive "
+        "(push / pick-X / pick-Y) | stage 1 collapsed |",
+        "| --- | ---: | ---: | ---: | --- | --- |",
+    ]
+    for v, seeds in per_seed.items():
+        for d in seeds:
+            codes = " / ".join(str(n) for n in d["action_codes_per_primitive"].values())
+            L.append(
+                f"| {v} | {d['seed']} | {d['effect_error_cm']:.2f} | "
+                f"{d['distinct_object_symbols']} | {codes} | "
+                f"{'yes' if d['stage1']['collapsed'] else 'no'} |"
+            )
+    return L
+
+
+def rows_of(res: dict, obj: str) -> dict:
+    """{method: {"task1_error_cm": summary, "task2_success_pct": summary}} of one object: the
+    run's methods, the oracle rows and do nothing (summaries a stage did not compute are absent)."""
+    out: dict = {}
+    for key in KEYS:
+        found = dict(res.get(key, {}).get(obj, {}))
+        found |= res.get("oracle_ceiling_stats", {}).get(key, {}).get(obj, {})
+        if obj in res.get("do_nothing", {}).get(key, {}):
+            found["do_nothing"] = res["do_nothing"][key][obj]
+        for m, d in found.items():
+            out.setdefault(m, {})[key] = d
+    return out
+
+
+def empty_note(d1: dict | None, d2: dict | None) -> str:
+    """ "planned nothing in k/n tests" of a row (per task where the two differ)."""
+    got = [(t, d) for t, d in (("Task 1", d1), ("Task 2", d2)) if d and d.get("empty_plans")]
+    if not got:
+        return ""
+    parts = [(t, d["empty_plans"], d.get("n", "?")) for t, d in got]
+    if len(parts) == 2 and parts[0][1:] == parts[1][1:]:
+        return f"planned nothing in {parts[0][1]}/{parts[0][2]} tests of each task"
+    return "planned nothing in " + ", ".join(f"{k}/{n} {t} tests" for t, k, n in parts)
+
+
+def common_n(res: dict, objs: list[str]) -> int | None:
+    """The number of tests behind most cells of the table (printed once, above it)."""
+    ns = [d["n"] for o in objs for ms in rows_of(res, o).values() for d in ms.values() if "n" in d]
+    return max(set(ns), key=ns.count) if ns else None
+
+
+def planning_table(title: str, res: dict, objs: list[str]) -> list[str]:
+    """Table II or III: under each object one row per method with Task 1 error (cm) and Task 2
+    success (%), each with its 95 % interval, the paper's value and p against ours."""
+    pv = res.get("task_pvalues", {})
+    vv = res.get("visual_vs_effect_pvalues", {})
+    n = common_n(res, objs)
+    L = [f"## {title}", ""]
+    if n:
+        L += [
+            f"Mean over n = {n} tests (runs × tests per object), its 95 % interval in brackets: "
+            "Student t for the error, Wilson score for the success rate. *p*: the row against "
+            "ours on the same tests (paired t, McNemar). *do nothing*: every test scored with the "
+            "object left at its start.",
+            "",
+        ]
+    L += [
+        "| object | method | Task 1 error (cm) | paper | p | Task 2 success (%) | paper | p | "
+        "note |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for o in objs:
+        rows = rows_of(res, o)
+        first = True
+        for m, label in METHODS:
+            if m not in rows:
+                continue
+            d1, d2 = rows[m].get("task1_error_cm"), rows[m].get("task2_success_pct")
+            paper1 = paper.TASK1_CM.get(PAPER_METHOD.get(m), {}).get(o)
+            paper2 = paper.TASK2_PCT.get(PAPER_METHOD.get(m), {}).get(o)
+            pvals = {"diffusion_policy": pv, "visual": vv}.get(m, {})
+            L.append(
+                f"| {o if first else ''} | {label} | {cell(d1, 2, n)} | "
+                f"{'—' if paper1 is None else f'{paper1:.2f}'} | "
+                f"{p_value(pvals.get('task1', {}).get(o)) if pvals else ''} | "
+                f"{cell(d2, 1, n)} | {'—' if paper2 is None else f'{paper2:.1f}'} | "
+                f"{p_value(pvals.get('task2', {}).get(o)) if pvals else ''} | "
+                f"{empty_note(d1, d2)} |"
+            )
+            first = False
+    L.append("")
+    return L
+
+
+def fewshot_table(res: dict, novel: list[str]) -> list[str]:
+    """Each novel object's effect and visual symbols, nearest seen objects and both results."""
+    L = [
+        "## Few-shot categorisation and visual-vs-effect",
+        "",
+        "| object | effect symbol (nearest seen) | visual symbol (nearest seen) "
+        "| paper effect / visual | Task 1 effect / visual (cm), p "
+        "| Task 2 effect / visual (%), p |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    pv = res.get("visual_vs_effect_pvalues", {})
+    for o in novel:
+        f = res["fewshot"][o]
+        pp = paper.FEWSHOT.get(o)
+        paper_s = f"{pp['nearest_seen_by_effect']} / {pp['nearest_seen_by_visual']}" if pp else "—"
+        a1 = res["task1_error_cm"].get(o, {})
+        a2 = res.get("task2_success_pct", {}).get(o, {})
+        nothing = a1.get("visual", {}).get("empty_plans")
+        mark = " (planned nothing)" if nothing and nothing == a1["visual"].get("n") else ""
+        L.append(
+            f"| {o} | {f['effect_symbol']} ({f['nearest_seen_by_effect']}) | "
+            f"{f['visual_symbol']} ({f['nearest_seen_by_visual']}) | {paper_s} | "
+            f"{mean(a1.get('ours'))} / {mean(a1.get('visual'))}{mark}, "
+            f"p={p_value(pv.get('task1', {}).get(o))} | "
+            f"{mean(a2.get('ours'), 0)} / {mean(a2.get('visual'), 0)}, "
+            f"p={p_value(pv.get('task2', {}).get(o))} |"
+        )
+    L.append("")
+    return L
