@@ -48,6 +48,7 @@ def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
 
     from symjax.library import decode_all
     from symjax.models.bottleneck import bits_to_int
+    from symjax.stages.figures import distinct_colours
 
     if obj not in ds.objects:
         return []
@@ -61,10 +62,10 @@ def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
     pos = 100 * eff[..., :3]
     out.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
-    cmap = plt.get_cmap("tab20")
+    colours = distinct_colours(len(used))  # one per symbol: the legend names each colour once
     for k, a in enumerate(used):
         for ax, (i, j) in zip(axes, [(0, 1), (0, 2)], strict=True):
-            ax.plot(pos[a, :, i], pos[a, :, j], color=cmap(k % 20), label=f"z_a={a}")
+            ax.plot(pos[a, :, i], pos[a, :, j], color=colours[k], label=f"z_a={a}")
     for ax, lab in zip(axes, [("dx (cm)", "dy (cm)"), ("dx (cm)", "dz (cm)")], strict=True):
         ax.set_xlabel(lab[0]), ax.set_ylabel(lab[1]), ax.grid(alpha=0.3)
     axes[0].set_aspect("equal")
@@ -78,7 +79,7 @@ def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     for k, a in enumerate(used):
-        ax.plot(pos[a, :, 0], pos[a, :, 1], pos[a, :, 2], color=cmap(k % 20))
+        ax.plot(pos[a, :, 0], pos[a, :, 1], pos[a, :, 2], color=colours[k])
     ax.set_xlabel("dx (cm)"), ax.set_ylabel("dy (cm)"), ax.set_zlabel("dz (cm)")
     ax.set_title(f"{obj}: predicted trajectories, {len(used)} action symbols")
     p3 = out / f"learned_effects_{obj}_3d.png"

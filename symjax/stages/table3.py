@@ -24,7 +24,13 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=Non
     from symjax.act.run_tasks import run_tests
     from symjax.fewshot import categorise
     from symjax.sim.objects import resolve_object
-    from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue, summary
+    from symjax.stages.stats import (
+        error_interval,
+        mcnemar_pvalue,
+        paired_t_pvalue,
+        success_interval,
+        summary,
+    )
 
     out = Path(out)
     objects = list(objects or cfg.plan.novel_objects)
@@ -44,8 +50,11 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=Non
                 if same
                 else run_tests(cfg, obj, z_o, agent.library, agent.controller, backend)
             )
-        t1[name] = {m: summary(r["task1_errors_cm"].mean(axis=1)) for m, r in runs.items()}
-        t2[name] = {m: summary(100.0 * r["task2_success"].mean(axis=1)) for m, r in runs.items()}
+        t1[name], t2[name] = {}, {}
+        for m, r in runs.items():  # the figure's error bars are the intervals over the tests
+            e, s = r["task1_errors_cm"], r["task2_success"]
+            t1[name][m] = summary(e.mean(axis=1)) | error_interval(e)
+            t2[name][m] = summary(100.0 * s.mean(axis=1)) | success_interval(s)
         per_test["task1"][name] = {
             m: r["task1_errors_cm"].round(3).tolist() for m, r in runs.items()
         }
@@ -81,7 +90,8 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=Non
 
 
 def _figure(t1: dict, t2: dict, out: Path) -> str | None:
-    """Effect matching vs visual encoding per novel object: Task 1 error and Task 2 success."""
+    """Effect matching vs visual encoding per novel object: Task 1 error and Task 2 success, error
+    bars the 95 % intervals over the tests (Student t, Wilson)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -97,13 +107,11 @@ def _figure(t1: dict, t2: dict, out: Path) -> str | None:
         (axes[1], t2, "Task 2 success (%)"),
     ):
         for k, (m, lab) in enumerate((("ours", "effect matching"), ("visual", "visual encoder"))):
-            ax.bar(
-                x + 0.4 * k,
-                [table[o][m]["mean"] for o in objs],
-                0.4,
-                yerr=[table[o][m]["std"] for o in objs],
-                label=lab,
-            )
+            mean = np.array([table[o][m]["mean"] for o in objs])
+            ci = np.array(
+                [table[o][m].get("ci95", (v, v)) for o, v in zip(objs, mean, strict=True)]
+            ).T
+            ax.bar(x + 0.4 * k, mean, 0.4, yerr=np.abs(ci - mean), capsize=2, label=lab)
         ax.set_xticks(x + 0.2, objs, rotation=20)
         ax.set_ylabel(label)
         ax.set_ylim(bottom=0)  # an all-zero panel still reads as 0, not as -0.04..0.04
