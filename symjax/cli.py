@@ -33,13 +33,43 @@ def _errors() -> tuple[type[Exception], ...]:
     )  # ConfigError, ObjectError, AgentError, TaskError are ValueErrors
 
 
+AGENT_COMMANDS = ("plan", "render", "fewshot", "view")
+
+
+def _agent_base(args: argparse.Namespace) -> Config | None:
+    """For a command that loads an agent: the config its agent.json records (an agent folder
+    says how it was made), with the physics backend and devices left to this machine. An
+    explicit --preset other than the agent's is refused; None when the folder holds no
+    readable agent (loading it then says why)."""
+    import dataclasses
+
+    from symjax.act.agent import AgentError, read_agent_config
+
+    if args.command not in AGENT_COMMANDS:
+        return None
+    try:
+        made = read_agent_config(args.agent)
+    except AgentError:
+        return None  # load_agent names the problem, after the usual checks
+    if args.preset is not None and args.preset != made.preset:
+        raise AgentError(
+            f"{args.agent} was made with --preset {made.preset}; drop --preset or pass "
+            f"--preset {made.preset}"
+        )
+    collect = dataclasses.replace(made.collect, backend="auto")
+    return dataclasses.replace(made, collect=collect, devices=None)
+
+
 def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
-    """Preset, then the common flags, then any `--section.field value` override (tyro)."""
+    """Preset (or the loaded agent's own config), then the common flags, then any
+    `--section.field value` override (tyro)."""
     import dataclasses
 
     import tyro
 
-    cfg = get_config(args.preset)
+    cfg = _agent_base(args)
+    if cfg is None:
+        cfg = get_config(args.preset or "quick")
     collect = cfg.collect
     if getattr(args, "backend", None):
         collect = dataclasses.replace(collect, backend=args.backend)
@@ -232,26 +262,12 @@ def cmd_bench(args, cfg: Config) -> None:
     print(res["markdown"])
 
 
-def _overrides_help() -> str:
-    """Every config field as the `--section.field VALUE` flag that overrides it."""
-    import dataclasses
-    import textwrap
+def build_parser(preset: str = "quick") -> argparse.ArgumentParser:
+    """The console script's parser; `preset` gives the defaults its help lists."""
+    from symjax.cli_help import overrides_help
 
-    lines = ["config overrides, after the flags (tuples as several values), e.g. "
-             "--train.lr 1e-3 --sim.workspace-x 0.4 0.9:"]  # fmt: skip
-    for sec in dataclasses.fields(Config):
-        if not dataclasses.is_dataclass(sec.default):
-            continue
-        flags = " ".join(
-            f"--{sec.name}.{f.name.replace('_', '-')}" for f in dataclasses.fields(sec.default)
-        )
-        lines += textwrap.wrap(
-            flags, 96, initial_indent="  ", subsequent_indent="    ", break_on_hyphens=False
-        )
-    return "\n".join(lines)
+    helptext = overrides_help(get_config(preset))
 
-
-def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="symjax",
         description="Object and action symbols from effect prediction (JAX/MJX). "
@@ -262,12 +278,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(sp, out_default):
         sp.formatter_class = argparse.RawDescriptionHelpFormatter
-        sp.epilog = "\n\n".join(x for x in (sp.epilog, _overrides_help()) if x)
+        sp.epilog = "\n\n".join(x for x in (sp.epilog, helptext) if x)
         sp.add_argument(
             "--preset",
-            default="quick",
+            default=None,
             choices=["debug", "quick", "paper"],
-            help="debug: seconds, for tests; quick (default): a CPU; paper: the paper's, a GPU",
+            help="debug: seconds, for tests; quick (default): a CPU; paper: the paper's, a GPU. "
+            "A command given --agent takes the agent's own preset and config",
         )
         sp.add_argument(
             "--out",
@@ -445,17 +462,27 @@ def _lock(args):
     return hold(args.out)
 
 
+def _preset_named(argv: list[str]) -> str:
+    """The --preset of a command line, before parsing (so that --help shows its defaults)."""
+    for i, a in enumerate(argv):
+        if a.startswith("--preset="):
+            return a.split("=", 1)[1] if a.split("=", 1)[1] in ("debug", "paper") else "quick"
+        if a == "--preset" and i + 1 < len(argv) and argv[i + 1] in ("debug", "paper"):
+            return argv[i + 1]
+    return "quick"
+
+
 def main(argv: list[str] | None = None) -> int:
     use_compilation_cache()
-    parser = build_parser()
+    parser = build_parser(_preset_named(sys.argv[1:] if argv is None else argv))
     args, overrides = parser.parse_known_args(argv)
-    if args.out is None and args.out_template is not None:
-        args.out = args.out_template.format(preset=args.preset)
     bad = [o for o in overrides if o.startswith("--") and "." not in o.split("=")[0]]
     if bad:
         parser.error(f"unrecognised arguments: {' '.join(bad)}")
     try:
         cfg = resolve_config(args, overrides)
+        if args.out is None and args.out_template is not None:
+            args.out = args.out_template.format(preset=cfg.preset)
         if args.command != "check":
             check_config(cfg)
         with _lock(args):

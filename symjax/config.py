@@ -21,10 +21,10 @@ class SimConfig:
     workspace_x: tuple[float, float] = (0.40, 0.90)
     workspace_y: tuple[float, float] = (-0.30, 0.30)
     distance: float = 0.20  # push / carry distance (m)
-    lift_range: tuple[float, float] = (0.05, 0.20)
-    ik_iters: int = 30
+    lift_range: tuple[float, float] = (0.05, 0.20)  # carry height of a pick-and-place (m)
+    ik_iters: int = 30  # damped least-squares iterations per IK solve
     contact_threshold: float = 0.5  # N on a pad's inner face that counts as contact
-    depth_size: int = 64
+    depth_size: int = 64  # side of the object's depth image (px)
     camera_height: float = 0.5  # m above the table, looking down at the object
     camera_fovy: float = 30.0  # degrees: a 27 cm square of table at 0.5 m
     epilogue_points: int = 15  # partial execution: open, lift straight up, settle (control points)
@@ -40,11 +40,11 @@ class CollectConfig:
     """Random exploration: which objects, how many interactions, how they are batched and
     sharded."""
 
-    objects: tuple[str, ...] = SEEN_OBJECTS
-    per_object: int = 200
+    objects: tuple[str, ...] = SEEN_OBJECTS  # object names or MJCF paths to explore
+    per_object: int = 200  # interactions per object
     batch: int = 100  # interactions per physics call (raise on a GPU)
     shard_size: int = 100  # rows per shard; a shard never mixes objects
-    seed: int = 0
+    seed: int = 0  # of the exploration draws (objects' poses, primitives, parameters)
     backend: str = "auto"  # auto | cpu | mjx
 
 
@@ -56,10 +56,10 @@ class ModelConfig:
     s_a: int = 5  # action symbol bits
     cnn_channels: tuple[int, ...] = (16, 32, 64, 64)  # stride-2 3x3 convs on the 64x64 depth image
     d_model: int = 64  # action Transformer width
-    n_heads: int = 4
-    n_layers: int = 2
+    n_heads: int = 4  # attention heads of the action Transformer
+    n_layers: int = 2  # Transformer layers
     fc_hidden: tuple[int, ...] = (256, 128)  # the fully-connected action-encoder variant
-    decoder_hidden: tuple[int, ...] = (128, 256)
+    decoder_hidden: tuple[int, ...] = (128, 256)  # effect decoder's hidden widths
     tau: float = 1.0  # Gumbel-sigmoid temperature (paper: 1)
 
 
@@ -69,15 +69,15 @@ class TrainConfig:
 
     epochs: int = 600  # both stages together
     stage1_epochs: int = 200  # force + contact from all object bits and `stage1_action_bits`
-    stage1_action_bits: int = 2
-    lr: float = 1e-4
-    batch_size: int = 64
+    stage1_action_bits: int = 2  # action bits the first stage may use
+    lr: float = 1e-4  # Adam learning rate
+    batch_size: int = 64  # interactions per step
     test_size: int = 1000  # held out, stratified by object
     val_fraction: float = 0.1  # of the rest, for the `best` checkpoint
-    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
-    split_seed: int = 0
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # networks trained side by side under vmap
+    split_seed: int = 0  # of the held-out / validation split (the same for every seed)
     checkpoint_every: int = 25  # epochs between `last` checkpoints (and NaN checks)
-    variants: tuple[str, ...] = ("ours", "single_stage", "fully_connected")
+    variants: tuple[str, ...] = ("ours", "single_stage", "fully_connected")  # Table I rows
     epoch_mode: str = "auto"  # scan (one lax.scan per epoch) | loop (jitted steps) | auto
     # weight of the code-usage entropy of both bottlenecks subtracted from the loss (0: the
     # paper's loss alone); symjax.train.losses.code_usage_entropy
@@ -91,25 +91,25 @@ class TrainConfig:
 class CnmpConfig:
     """Symbol-conditioned CNMP controller (Seker et al., RSS 2019): gamma = [z_a, z_o, p_0]."""
 
-    encoder_hidden: tuple[int, ...] = (128, 128, 128)
-    decoder_hidden: tuple[int, ...] = (128, 128, 128)
+    encoder_hidden: tuple[int, ...] = (128, 128, 128)  # CNMP encoder's hidden widths
+    decoder_hidden: tuple[int, ...] = (128, 128, 128)  # CNMP decoder's hidden widths
     min_std: float = 0.01  # on standardised joint angles
     max_context: int = 1  # observations per sample (the first at t = 0): uniform on 1..max_context;
     # 1 trains exactly the inference condition (only the shared start pose is known)
     n_targets: int = 8  # query points per sample and step
-    lr: float = 1e-3
+    lr: float = 1e-3  # Adam(W) learning rate
     weight_decay: float = 0.0  # AdamW's decoupled decay (0: Adam)
-    epochs: int = 300
-    batch_size: int = 64
-    seed: int = 0
-    checkpoint_every: int = 50
+    epochs: int = 300  # passes over the training interactions
+    batch_size: int = 64  # trajectories per step
+    seed: int = 0  # of the initialisation and the context/target draws
+    checkpoint_every: int = 50  # epochs between checkpoints
 
 
 @dataclasses.dataclass(frozen=True)
 class PlanConfig:
     """Effect library and A* over it (the paper's d_max = 4)."""
 
-    d_max: int = 4
+    d_max: int = 4  # longest plan (actions)
     epsilon: float = 0.02  # goal margin (m)
     action_cost: float = 0.02  # m-equivalent added per action, so shorter plans win ties
     max_expansions: int = 2000  # A* budget; the closest plan is returned when it runs out
@@ -123,7 +123,7 @@ class PlanConfig:
     drift_delta: float = 0.03  # replan when the object is this far from the library's prediction
     tests_per_object: int = 100  # per task and run
     runs: int = 3  # independent test sets (seeds) per object and task
-    task_objects: tuple[str, ...] = ("ball", "cube", "block_x", "block_y", "block_z")
+    task_objects: tuple[str, ...] = ("ball", "cube", "block_x", "block_y", "block_z")  # Table II
     novel_objects: tuple[str, ...] = NOVEL_OBJECTS  # few-shot categorisation, Table III
     fewshot_demos: int = 3  # random exploration interactions per novel object (paper: 3)
     # the demonstrations take push, pick-X, pick-Y in turn (False: each drawn, as in exploration)
@@ -143,7 +143,7 @@ class DiffusionConfig:
     n_action_steps: int = 8
     down_dims: tuple[int, ...] = (512, 1024, 2048)  # ConditionalUnet1D widths
     step_embed_dim: int = 128  # diffusion-step embedding
-    kernel_size: int = 5
+    kernel_size: int = 5  # U-Net temporal convolution width
     n_groups: int = 8  # GroupNorm groups of the U-Net
     resnet_widths: tuple[int, ...] = (64, 128, 256, 512)  # ResNet-18 stages
     resnet_blocks: tuple[int, ...] = (2, 2, 2, 2)  # basic blocks per stage
@@ -153,29 +153,29 @@ class DiffusionConfig:
     crop_size: int = 58  # random crop in training (90 % of the 64 px side), centre crop at test
     train_steps: int = 100  # DDPM steps, squaredcos_cap_v2 betas, epsilon prediction
     sampler: str = "ddpm"  # ddpm | ddim
-    inference_steps: int = 100
+    inference_steps: int = 100  # denoising steps per sample
     clip_sample: bool = True  # clip the predicted x_0 to [-1, 1] at every denoising step
-    lr: float = 1e-4  # AdamW
-    betas: tuple[float, float] = (0.95, 0.999)
-    weight_decay: float = 1e-6
-    warmup_steps: int = 500  # then cosine decay to 0 over the run
+    lr: float = 1e-4  # AdamW learning rate
+    betas: tuple[float, float] = (0.95, 0.999)  # AdamW's moment decays
+    weight_decay: float = 1e-6  # AdamW's decoupled decay
+    warmup_steps: int = 500  # linear warm-up steps, then cosine decay to 0 over the run
     ema_power: float = 0.75  # EMA decay 1 - (1 + step)^-power, capped at ema_max
-    ema_max: float = 0.9999
-    batch_size: int = 64
+    ema_max: float = 0.9999  # the EMA decay's cap
+    batch_size: int = 64  # windows per step
     # an epoch (one metrics.jsonl line, the checkpoint unit) is steps_per_epoch optimisation
-    # steps on windows drawn without replacement; 0 = one pass over all training windows
-    epochs: int = 200
-    steps_per_epoch: int = 0
+    # steps on windows drawn without replacement
+    epochs: int = 200  # epochs of the run
+    steps_per_epoch: int = 0  # steps per epoch (0: one pass over all training windows)
     val_windows: int = 1024  # validation windows (one fixed draw) scored after every epoch
-    seed: int = 0
-    checkpoint_every: int = 25  # epochs
+    seed: int = 0  # of the initialisation, windows and noise
+    checkpoint_every: int = 25  # epochs between checkpoints
     max_executions: int = 4  # policy executions per test (the paper's d_max)
     execution_step: float = 0.2  # m of start-goal distance per execution (one primitive's reach)
 
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    preset: str = "quick"
+    preset: str = "quick"  # the preset these values started from (debug | quick | paper)
     sim: SimConfig = SimConfig()
     collect: CollectConfig = CollectConfig()
     model: ModelConfig = ModelConfig()

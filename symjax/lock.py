@@ -48,12 +48,22 @@ def release(folder: str | os.PathLike) -> None:
         os.close(fd)
 
 
+def _missing_chain(folder: Path) -> list[Path]:
+    """The folder and those of its parents that do not exist yet, deepest first."""
+    chain = []
+    while not folder.exists() and folder != folder.parent:
+        chain.append(folder)
+        folder = folder.parent
+    return chain
+
+
 @contextlib.contextmanager
 def hold(folder: str | os.PathLike) -> Iterator[None]:
-    """Holds the folder's lock (see acquire) for the block; a lock held before stays held. A
-    folder the lock created is removed again when nothing else was written into it."""
+    """Holds the folder's lock (see acquire) for the block; a lock held before stays held. The
+    folders the lock created (the folder and its missing parents) are removed again when nothing
+    else was written into them, so a command that failed leaves no empty folder behind."""
     folder = Path(folder)
-    created = not folder.exists()
+    created = _missing_chain(folder)
     new = acquire(folder)
     try:
         yield
@@ -62,4 +72,6 @@ def hold(folder: str | os.PathLike) -> Iterator[None]:
             release(folder)
             if created and [p.name for p in folder.iterdir()] == [LOCK_NAME]:
                 (folder / LOCK_NAME).unlink()
-                folder.rmdir()
+                for d in created:
+                    with contextlib.suppress(OSError):  # not empty: something else wrote there
+                        d.rmdir()
