@@ -403,9 +403,9 @@ def build_parser(preset: str = "quick") -> argparse.ArgumentParser:
     ck.set_defaults(func=cmd_check, preset="quick", out=None, out_template=None, quiet=True)
 
     b = sub.add_parser(
-        "bench", help="measure speed on this machine -> results/bench/<machine>.json"
+        "bench", help="measure speed on this machine -> runs/bench/<machine>.json"
     )
-    common(b, "results/bench")
+    common(b, "runs/bench")  # never over the committed results/bench
     b.add_argument("what", choices=["collect", "train", "plan", "all"])
     b.add_argument("--machine", default=None, help="name for the JSON file (default: derived)")
     b.add_argument("--batches", type=int, nargs="+", default=None)
