@@ -211,3 +211,17 @@ def test_assemble_writes_intervals_do_nothing_and_the_figures(debug_cfg, tmp_pat
     assert f"(figures/{CHART})" in md and f"(figures/{CURVES})" in md
     assert "| do nothing |" in md and "planned nothing in 1/2 Task 1 tests" in md
     assert json.loads((tmp_path / "results.json").read_text())["do_nothing"] == res["do_nothing"]
+
+
+def test_chart_bars_are_the_table_rows_and_the_papers_values():
+    from symjax.stages.figures import chart_entries, planning_chart
+
+    res = _results()
+    cube = chart_entries(res, "task1", "cube")
+    assert set(cube) == {"ours", "diffusion_policy", "ik", "oracle", "do_nothing", "paper_ours",
+                         "paper_diffusion_policy"}  # fmt: skip
+    assert cube["paper_ours"] == (4.49, None) and cube["paper_diffusion_policy"] == (5.09, None)
+    assert cube["ours"] == (5.0, tuple(res["task1_error_cm"]["cube"]["ours"]["ci95"]))
+    torus = chart_entries(res, "task2", "torus")
+    assert torus["paper_ours"] == (56.33, None) and "ik" not in torus
+    assert planning_chart(res, [], None) is None

@@ -69,6 +69,8 @@ def planning_chart(res: dict, objects: list[str], png: Path) -> Path | None:
     None when no object has a result."""
     if not objects:
         return None
+    # Table II's objects left of the line, Table III's right of it
+    objects = sorted(objects, key=lambda o: not (o in paper.SEEN or o == "ball"))
     plt = _plt()
     fig, axes = plt.subplots(2, 1, figsize=(max(8, 1.4 * len(objects)), 7.5), sharex=True)
     x = np.arange(len(objects))
