@@ -16,6 +16,9 @@ from symjax.data.dataset import Dataset
 from symjax.library import EffectLibrary, library_from_symbols
 
 AGENT_FORMAT = 1
+# the effect network's and the CNMP's non-Param state; an agent saved without them (older folders)
+# has it rebuilt at load (`abstract_split`)
+STATE_FILES = ("effect_state.npz", "cnmp_state.npz")
 
 
 class AgentError(ValueError):
@@ -31,6 +34,7 @@ class Agent:
     # the seen objects the network was trained on and the object symbol each has (majority over
     # its training rows): few-shot categorisation names the nearest seen object by them
     seen_symbols: dict = dataclasses.field(default_factory=dict)
+    config: Config | None = None  # the config the agent was made with (agent.json records it)
 
 
 def build_agent(
@@ -64,7 +68,7 @@ def build_agent(
         for j, n in enumerate(ds.objects)
         if (obj == j).any()
     }
-    agent = Agent(trained, library, controller, seed_index, seen)
+    agent = Agent(trained, library, controller, seed_index, seen, cfg)
     save_agent(agent, cfg, out)
     return agent
 
@@ -72,7 +76,8 @@ def build_agent(
 def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     """The agent as a folder: agent.json (format, config, seed, seen objects' symbols, the
     normalisation statistics), library.npz, effect_net.npz (the one seed's network parameters) and
-    cnmp.npz (the controller's), all without pickle. -> the folder."""
+    cnmp.npz (the controller's), and the networks' non-trained state (fixed encodings) in
+    effect_state.npz / cnmp_state.npz, all without pickle. -> the folder."""
     import jax
 
     from symjax.train.ckpt import save_arrays
@@ -84,6 +89,8 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     agent.library.save(out / "library.npz")
     save_arrays(out / "effect_net.npz", seed_params)
     save_arrays(out / "cnmp.npz", ctl.params)
+    save_arrays(out / STATE_FILES[0], tr.rest)
+    save_arrays(out / STATE_FILES[1], ctl.rest)
     meta = {
         "format": AGENT_FORMAT,
         "config": cfg.to_dict(),
@@ -135,16 +142,18 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
                 "config"
             )
     try:
-        model = build_model(made, meta["variant"], meta["seed"])
-        graphdef, params, rest = nnx.split(model, nnx.Param, ...)
-        params = load_arrays(path / "effect_net.npz", params)
-        params = jax_stack(params)
+        graphdef, params, rest = abstract_split(
+            lambda: build_model(made, meta["variant"], meta["seed"]), path / STATE_FILES[0]
+        )
+        params = jax_stack(load_arrays(path / "effect_net.npz", params))
         trained = Trained(
             made, meta["variant"], (meta["seed"],), graphdef, params, rest,
             Norm.from_dict(meta["effect_norm"]), None,
         )  # fmt: skip
         G = made.model.s_a + made.model.s_o + 3
-        c_graph, c_params, c_rest = nnx.split(CNMP(G, made.cnmp, nnx.Rngs(0)), nnx.Param, ...)
+        c_graph, c_params, c_rest = abstract_split(
+            lambda: CNMP(G, made.cnmp, nnx.Rngs(0)), path / STATE_FILES[1]
+        )
         c_params = load_arrays(path / "cnmp.npz", c_params)
         controller = Controller(
             c_graph, c_params, c_rest, TrajNorm.from_dict(meta["cnmp_norm"]), made.sim.T,
@@ -153,7 +162,47 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
         library = EffectLibrary.load(path / "library.npz")
     except (CheckpointError, ValueError) as exc:
         raise AgentError(f"{path}: {exc}") from None
-    return Agent(trained, library, controller, 0, meta["seen_symbols"])
+    return Agent(trained, library, controller, 0, meta["seen_symbols"], made)
+
+
+def abstract_split(make, state: Path | None = None):
+    """nnx.split(make(), nnx.Param, ...) without running the parameter initialisers (eager init
+    compiles every initialiser apart: seconds for a model whose weights are then overwritten).
+    -> (graphdef, params as jax.ShapeDtypeStruct leaves, the rest as concrete arrays).
+
+    The rest (state that is not a Param: fixed encodings, RNG keys and counts) is read from the
+    file `state` (save_arrays of it) when that exists; else make() is traced once and only the
+    operations the rest depends on are run again, eagerly and one by one as construction runs
+    them, so that the values are those construction gives, bit for bit."""
+    import jax
+    import jax.core
+    from flax import nnx
+    from jax.extend.core import Var
+
+    from symjax.train.ckpt import load_arrays
+
+    box = {}
+
+    def split():
+        graphdef, params, rest = nnx.split(make(), nnx.Param, ...)
+        box["graphdef"], box["rest"] = graphdef, rest
+        box["params"] = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), params)
+        return jax.tree.leaves(rest)
+
+    closed = jax.make_jaxpr(split)()
+    abstract_rest = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), box["rest"])
+    if state is not None and Path(state).exists():
+        return box["graphdef"], box["params"], load_arrays(state, abstract_rest)
+    jaxpr = closed.jaxpr
+    needed = {v for v in jaxpr.outvars if isinstance(v, Var)}
+    kept = []
+    for eqn in reversed(jaxpr.eqns):  # dead-code elimination: the parameters' init goes
+        if eqn.effects or any(v in needed for v in eqn.outvars):
+            kept.append(eqn)
+            needed |= {v for v in eqn.invars if isinstance(v, Var)}
+    values = jax.core.eval_jaxpr(jaxpr.replace(eqns=kept[::-1]), closed.consts)
+    rest = jax.tree.unflatten(jax.tree.structure(abstract_rest), values)
+    return box["graphdef"], box["params"], rest
 
 
 def jax_stack(tree):
@@ -161,7 +210,8 @@ def jax_stack(tree):
     import jax
     import jax.numpy as jnp
 
-    return jax.tree.map(lambda x: jnp.asarray(x)[None], tree)
+    # on the host: jnp indexing would compile one expand_dims per leaf shape
+    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[None]), tree)
 
 
 def train_agent(
