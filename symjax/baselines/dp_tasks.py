@@ -13,9 +13,10 @@ observes the object's positions and the joint commands at the last n_obs control
 arm's home pose and the resting object, repeated, before the first chunk, as training windows
 are padded at t = 0), samples H actions and executes rows n_obs-1 .. n_obs-1+n_act-1 of them
 (clipped to the actuators' control range); the physics state (qpos, qvel, the solver's warm
-start, the last command) carries over from chunk to chunk. The depth image is rendered once per
-execution, at its start, and conditions every chunk of it: training windows all get their
-interaction's image from before the arm moved. After the chunks comes the epilogue the
+start, the last command) carries over from chunk to chunk (symjax.envs.stepping, which the
+Gymnasium environments symjax/Task1-v0 and symjax/Task2-v0 step through too). The depth image is
+rendered once per execution, at its start, and conditions every chunk of it: training windows
+all get their interaction's image from before the arm moved. After the chunks comes the epilogue the
 planner's partial executions get (open, lift, settle), from the last command and the carried
 state; between executions the arm is put back home at rest, as in symjax.act.execute.
 """
@@ -28,8 +29,9 @@ import math
 import jax
 import numpy as np
 
-from symjax.act.execute import _partial_fn
 from symjax.config import Config
+from symjax.envs.stepping import Carry, at_rest, home_start, release, run_chunk
+from symjax.sim.backends import Rollout
 from symjax.sim.depth import depth_images
 from symjax.sim.scene import HOME_CTRL, Scene
 
@@ -44,6 +46,9 @@ class DPEpisode:
     subgoals: list = dataclasses.field(default_factory=list)
     positions: list = dataclasses.field(default_factory=list)
     samples: int = 0
+    # per execution, every command it sent [chunks * n_action_steps + epilogue, 7] (the epilogue
+    # last), from the arm at home at rest: for replays
+    ctrls: list = dataclasses.field(default_factory=list)
 
     @property
     def final(self) -> np.ndarray:
@@ -69,7 +74,7 @@ def n_chunks(T: int, n_act: int) -> int:
     return math.ceil(T / n_act)
 
 
-def receding_horizon(
+def execution(
     scene: Scene,
     engine,
     policy,
@@ -82,20 +87,18 @@ def receding_horizon(
     n_act: int,
     chunks: int,
     ctrl_range=None,
-):
+) -> tuple[Carry, Rollout]:
     """One execution of every row: `chunks` rounds of observe, sample, execute n_act control
-    points, from start_qpos [B, nq] (at rest, arm at home) towards goal [B, 3], conditioned on
-    depth [B, 64, 64]; rows not `active` [B] bool hold the home pose. The object positions come
-    from the same sensor the dataset records.
-    -> (final Rollout of the last chunk, executed ctrl [B, chunks * n_act, 7])."""
-    B = len(start_qpos)
+    points (symjax.envs.stepping.run_chunk), from start_qpos [B, nq] (at rest, arm at home)
+    towards goal [B, 3], conditioned on depth [B, 64, 64]; rows not `active` [B] bool hold the
+    home pose. The object positions come from the same sensor the dataset records.
+    -> (the carry after the last chunk, its Rollout)."""
     q = scene.obj_qpos
-    home = np.broadcast_to(HOME_CTRL, (B, 7)).astype(np.float32)
+    carry = at_rest(start_qpos)
     p0 = np.asarray(start_qpos[:, q : q + 3], np.float32)
     pos_hist = [p0] * n_obs  # [B, 3] per control point, oldest first
-    cmd_hist = [home] * n_obs
-    qpos, qvel, warm, prev = np.asarray(start_qpos, np.float64), None, None, home
-    executed, roll = [], None
+    cmd_hist = [carry.prev] * n_obs
+    roll = None
     for c in range(chunks):
         pred = policy.sample(
             depth,
@@ -107,13 +110,17 @@ def receding_horizon(
         )
         chunk = np.array(pred[:, n_obs - 1 : n_obs - 1 + n_act], np.float32)
         chunk[~active] = HOME_CTRL
-        roll = engine.run(qpos, chunk, qvel=qvel, prev_ctrl=prev, warmstart=warm)
+        carry, roll = run_chunk(engine, carry, chunk)
         pos = scene.sensor(roll.sensordata, "object_pos").astype(np.float32)  # [B, n_act, 3]
         pos_hist += list(pos.transpose(1, 0, 2))
         cmd_hist += list(chunk.transpose(1, 0, 2))
-        qpos, qvel, warm, prev = roll.qpos, roll.qvel, roll.qacc_warmstart, chunk[:, -1]
-        executed.append(chunk)
-    return roll, np.concatenate(executed, axis=1)
+    return carry, roll
+
+
+def receding_horizon(*args, **kwargs) -> tuple[Rollout, np.ndarray]:
+    """execution(...) -> (final Rollout of the last chunk, executed ctrl [B, chunks * n_act, 7])."""
+    carry, roll = execution(*args, **kwargs)
+    return roll, np.concatenate(carry.executed, axis=1)
 
 
 def dp_execute(
@@ -121,7 +128,7 @@ def dp_execute(
 ) -> list[DPEpisode]:
     """Run the policy on one test per row of start_qpos [B, nq] / goals [B, 3], all tests stepping
     together through the physics engine. Returns one DPEpisode per test."""
-    q, tq = scene.obj_qpos, scene.target_qpos
+    q = scene.obj_qpos
     c, s = cfg.dp, cfg.sim
     qpos = np.array(start_qpos, np.float64)
     goals = np.asarray(goals, np.float64)
@@ -130,39 +137,27 @@ def dp_execute(
         DPEpisode(goals[b], int(counts[b]), positions=[qpos[b, q : q + 3].copy()])
         for b in range(len(qpos))
     ]
-    partial = _partial_fn(s.epilogue_points)
-    home = scene.home_qpos()
     ctrl_range = scene.m.actuator_ctrlrange[:7]
     chunks = n_chunks(s.T, c.n_action_steps)
     for k in range(int(counts.max())):
         active = counts > k
-        start = np.tile(home, (len(qpos), 1))
-        start[:, q : q + 7] = qpos[:, q : q + 7]
-        if tq is not None:
-            start[:, tq : tq + 7] = qpos[:, tq : tq + 7]
+        start = home_start(scene, qpos)
         p_now = qpos[:, q : q + 3]
         goal_k = subgoals(p_now, goals, np.maximum(counts - k, 1))
         depth = depth_images(scene, start, s.camera_height, s.depth_size, s.camera_fovy)
         # every test is sampled and simulated (finished ones hold still) so shapes never change
-        roll, ctrl = receding_horizon(
+        carry, _ = execution(
             scene, engine, policy, start, depth, goal_k, active, jax.random.fold_in(key, k),
             c.n_obs_steps, c.n_action_steps, chunks, ctrl_range,
         )  # fmt: skip
-        L = ctrl.shape[1]
-        epilogue = np.array(partial(ctrl, np.full(len(qpos), L, np.int32))[:, L:])
-        epilogue[~active] = HOME_CTRL
-        roll = engine.run(
-            roll.qpos,
-            epilogue,
-            qvel=roll.qvel,
-            prev_ctrl=ctrl[:, -1],
-            warmstart=roll.qacc_warmstart,
-        )
+        carry, _ = release(engine, carry, s.epilogue_points, active)
+        sent = np.concatenate(carry.executed, axis=1)
         for i in np.nonzero(active)[0]:
-            qpos[i] = roll.qpos[i]
+            qpos[i] = carry.qpos[i]
             episodes[i].subgoals.append(goal_k[i])
-            episodes[i].positions.append(np.asarray(roll.qpos[i, q : q + 3], np.float64))
+            episodes[i].positions.append(np.asarray(carry.qpos[i, q : q + 3], np.float64))
             episodes[i].samples += chunks
+            episodes[i].ctrls.append(sent[i])
     return episodes
 
 
