@@ -144,7 +144,8 @@ def cmd_cnmp(args, cfg: Config) -> None:
     )
 
 
-def cmd_plan(args, cfg: Config) -> None:
+def _planned_test(args, cfg: Config):
+    """(object, agent, run_task result) of the one seeded test `plan` and `view` show."""
     from symjax.act.run_tasks import object_symbol, run_task
     from symjax.sim.objects import resolve_object
 
@@ -162,15 +163,21 @@ def cmd_plan(args, cfg: Config) -> None:
         seed=args.seed,
         backend=cfg.collect.backend,
     )
+    return obj, agent, res
+
+
+def cmd_plan(args, cfg: Config) -> None:
+    from symjax.act.execute import episode_lines
+    from symjax.act.run_tasks import outcome
+
+    obj, agent, res = _planned_test(args, cfg)
     ep = res["episodes"][0]
-    print(f"{obj.name}: object symbol z_o={z_o}; task {args.task}; goal {np.round(ep.goal, 3)}")
-    print(f"plan: {ep.plan.message}; executed {ep.executed}, {ep.replans} replans")
-    for k, (pred, meas) in enumerate(zip(ep.predicted, ep.positions, strict=True)):
-        print(f"  after step {k}: predicted {np.round(pred, 3)}  reached {np.round(meas, 3)}")
-    if args.task == 1:
-        print(f"error {res['errors_cm'][0]:.2f} cm")
-    else:
-        print("stacked" if res["success"][0] else "not stacked")
+    print(
+        f"{obj.name}: object symbol z_o={ep.z_o}; task {args.task} (test seed {args.seed}); "
+        f"start {np.round(ep.positions[0], 3)}  goal {np.round(ep.goal, 3)}"
+    )
+    print("\n".join(episode_lines(ep, cfg.sim.T, agent.action_primitives)))
+    print(f"{len(ep.executed)} steps, {ep.replans} replans; {outcome(cfg, res, 0)[1]}")
 
 
 def cmd_render(args, cfg: Config) -> None:
@@ -184,8 +191,16 @@ def cmd_render(args, cfg: Config) -> None:
 
     resolve_object(args.object)  # unknown names fail before anything loads
     agent = _agent(args, cfg)
-    paths = render_videos(cfg, agent, [args.object], [args.task], args.tests, args.out, args.seed)
-    print("\n".join(str(p) for p in paths))
+    done = []
+
+    def report(path, ok: bool, line: str) -> None:
+        done.append(ok)
+        print(f"{path}: {line}", flush=True)
+
+    render_videos(
+        cfg, agent, [args.object], [args.task], args.tests, args.out, args.seed, report=report
+    )
+    print(f"{sum(done)} of {len(done)} tests succeeded")
 
 
 def cmd_fewshot(args, cfg: Config) -> None:

@@ -114,13 +114,19 @@ def _marker(scn, pos, radius: float = 0.02, rgba=(0.1, 0.9, 0.2, 0.5)) -> None:
         scn.ngeom += 1
 
 
-def _caption(img: np.ndarray, text: str):
+def _caption(img: np.ndarray, text: str, bottom: str | None = None, ok: bool | None = None):
+    """The frame with `text` on a black band at the top and `bottom` (the outcome) on one at the
+    bottom, green when ok, red when not, white when not said."""
     from PIL import Image, ImageDraw
 
     im = Image.fromarray(img)
     draw = ImageDraw.Draw(im)
     draw.rectangle((0, 0, im.width, 14), fill=(0, 0, 0))
     draw.text((4, 2), text, fill=(255, 255, 255))
+    if bottom:
+        colour = {True: (90, 255, 90), False: (255, 110, 110), None: (255, 255, 255)}[ok]
+        draw.rectangle((0, im.height - 15, im.width, im.height), fill=(0, 0, 0))
+        draw.text((4, im.height - 13), bottom, fill=colour)
     return im
 
 
@@ -156,10 +162,15 @@ def render_episode(
     stride: int = 2,
     titles: list[str] | None = None,
     goal: np.ndarray | None = None,
+    outcome: str | None = None,
+    ok: bool | None = None,
+    hold: float = 1.5,
 ) -> Path:
     """Replay every executed step (qpos0 [nq] and ctrl [P, 7] each, as Episode.start_qpos and
     Episode.ctrls hold them) and write its frames, every `stride` control points, one caption per
-    step, `goal` [3] as a green sphere, to path (.gif or .mp4). size = (height, width)."""
+    step, `goal` [3] as a green sphere, to path (.gif or .mp4). size = (height, width).
+    outcome: a caption at the bottom of the last step's frames (green if ok, red if not), whose
+    last frame is then held for `hold` seconds."""
     import mujoco
 
     if gl_available() is None:
@@ -178,24 +189,29 @@ def render_episode(
     with mujoco.Renderer(m, *size) as renderer:
         for k, (q0, ctrl) in enumerate(zip(qpos0_per_step, ctrl_per_step, strict=True)):
             text = titles[k] if titles else f"step {k + 1}/{len(ctrl_per_step)}"
+            last = outcome if k == len(ctrl_per_step) - 1 else None
             for q in replay(scene, q0, ctrl, n_sub, stride):
                 d.qpos[:] = q
                 mujoco.mj_forward(m, d)
                 renderer.update_scene(d, cam)
                 if goal is not None:
                     _marker(renderer.scene, goal)
-                frames.append(_caption(renderer.render(), text))
+                frames.append(_caption(renderer.render(), text, last, ok))
+    if outcome and frames:
+        frames += [frames[-1]] * round(hold * fps)
     path = Path(path)
     write_video(frames, path, fps)
     return path
 
 
 def render_videos(
-    cfg, agent, objects, tasks, k: int, out_dir: str | Path, seed: int = 0, **video
+    cfg, agent, objects, tasks, k: int, out_dir: str | Path, seed: int = 0, report=None, **video
 ) -> list[Path]:
     """k seeded tests of every task on every object, each replayed into
-    out_dir/videos/<object>_task<task>_<i>.gif. Without OpenGL: prints one notice, returns []."""
-    from symjax.act.run_tasks import object_symbol, run_task
+    out_dir/videos/<object>_task<task>_<i>.gif with its outcome (run_tasks.outcome) captioned on
+    the last step. report(path, success, outcome line), if given, is called after each video.
+    Without OpenGL: prints one notice, returns []."""
+    from symjax.act.run_tasks import object_symbol, outcome, run_task
     from symjax.sim.objects import resolve_object
     from symjax.sim.scene import build_scene
 
@@ -215,8 +231,11 @@ def render_videos(
                 h = None if task == 1 else float(tests.target_height[i])
                 scene = build_scene(obj, h)
                 head = f"{name} task {task} #{i}"
+                named = agent.action_primitives
                 titles = [
-                    f"{head}  step {s + 1}/{len(ep.executed)}: z_a={za} t={t}"
+                    f"{head}  step {s + 1}/{len(ep.executed)}: z_a={za}"
+                    + (f" {named[za]}" if za in named else "")
+                    + f" t={t}"
                     for s, (za, t) in enumerate(ep.executed)
                 ]
                 starts, ctrls = ep.start_qpos, ep.ctrls
@@ -225,6 +244,7 @@ def render_videos(
                     starts, ctrls = [scene.home_qpos(tests.start[i], xy)], [np.zeros((0, 7))]
                     titles = [f"{head}  {ep.plan.message}"]
                 path = Path(out_dir) / "videos" / f"{name}_task{task}_{i}.gif"
+                ok, caption = outcome(cfg, res, i, short=True)
                 paths.append(
                     render_episode(
                         scene,
@@ -234,7 +254,11 @@ def render_videos(
                         n_sub=cfg.sim.n_sub,
                         titles=titles,
                         goal=ep.goal,
+                        outcome=caption,
+                        ok=ok,
                         **video,
                     )
                 )
+                if report is not None:
+                    report(paths[-1], *outcome(cfg, res, i))
     return paths

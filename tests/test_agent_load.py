@@ -82,7 +82,8 @@ def saved(tmp_path_factory, debug_cfg):
     E = rng.normal(0, 0.03, (2**m.s_o, 2**m.s_a, cfg.sim.T, 3)).astype(np.float32)
     library = EffectLibrary(E, np.full((2**m.s_o, 2**m.s_a), 5), 1)
     out = tmp_path_factory.mktemp("agent") / "agent"
-    save_agent(Agent(trained, library, ctl, 0, {"cube": 0}), cfg, out)
+    save_agent(Agent(trained, library, ctl, 0, {"cube": 0}, cfg, {1: "push", 3: "pick_place_y"}),
+               cfg, out)  # fmt: skip
     return cfg, out
 
 
@@ -152,6 +153,7 @@ def test_fast_load_acts_as_eager_load(saved, tmp_path):
             assert a.dtype == b.dtype
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         assert agent.config == cfg and agent.seen_symbols == {"cube": 0}
+        assert agent.action_primitives == {1: "push", 3: "pick_place_y"}
     # the debug network has a fixed positional encoding: the rebuilt state is not trivially empty
     assert _leaves(ref.trained.rest)
     predict = jax.jit(
@@ -173,3 +175,11 @@ def test_load_refuses_a_damaged_state_file(saved, tmp_path):
     (bad / STATE_FILES[0]).write_bytes(b"not a zip")
     with pytest.raises(AgentError, match=STATE_FILES[0]):
         load_agent(bad)
+
+
+def test_action_primitives_is_the_majority_per_symbol():
+    from symjax.act.agent import action_primitives
+
+    z_a = np.array([0, 0, 0, 2, 2, 5])
+    prim = np.array([1, 1, 0, 2, 0, 0])  # 2: a tie, the first primitive wins (bincount argmax)
+    assert action_primitives(z_a, prim) == {0: "pick_place_x", 2: "push", 5: "push"}

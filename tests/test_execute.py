@@ -77,3 +77,80 @@ def test_task1_episode_end_to_end_cpu(debug_run):
         cfg, 2, "cube", z_o, agent.library, agent.controller, n=2, seed=0, backend="cpu"
     )
     assert res2["success"].dtype == bool and res2["success"].shape == (2,)
+
+
+def test_episode_records_every_plan_and_says_when_each_test_ends(debug_cfg):
+    from symjax.act.execute import episode_lines
+
+    scene = build_scene("cube")
+    E = np.zeros((1, 2, 5, 3), np.float32)
+    E[0, 0, :, 1] = np.linspace(0.02, 0.10, 5)  # +y; the stand-in engine moves +x instead
+    lib = EffectLibrary(E, np.full((1, 2), 10), threshold=1)
+    cfg = dataclasses.replace(debug_cfg, sim=dataclasses.replace(debug_cfg.sim, epilogue_points=3))
+    start = np.stack([scene.home_qpos([0.6, 0.0]), scene.home_qpos([0.1, 0.0])])  # 2nd: off bounds
+    goals = np.array([[0.6, 0.30, scene.rest_z], [0.6, 0.0, scene.rest_z]])
+    told = []
+    args = (cfg, scene, PushAlongX(scene), HomeController(), lib, 0, start, goals)
+    eps = execute(*args, on_finished=told.append)
+    assert sum(told) == 2 and told[0] == 1  # the unplanned test ends before any step
+    ep, idle = eps
+    assert len(ep.plans) == ep.replans + 1 >= 2 and ep.plans[0][:2] == (0, None)
+    for k, drift, res in ep.plans[1:]:
+        assert 0 < k < cfg.plan.d_max and drift > cfg.plan.drift_delta
+        # the drift is from where the library said the object would be to where it is, and the
+        # replan starts there
+        np.testing.assert_allclose(drift, np.linalg.norm(ep.positions[k] - ep.predicted[k]))
+        np.testing.assert_allclose(res.positions[0], ep.positions[k])
+    assert ep.plans[-1][2] is ep.plan and ep.z_o == 0
+    lines = episode_lines(ep, cfg.sim.T, {0: "push"})
+    assert lines[0].startswith("plan:")
+    assert sum(ln.startswith("replan after step") for ln in lines) == ep.replans
+    steps = [ln for ln in lines if ln.startswith("  step")]
+    assert len(steps) == len(ep.executed) and all("z_a=0 (push)" in ln for ln in steps)
+    assert idle.executed == [] and episode_lines(idle, cfg.sim.T)[-1] == "  nothing executed"
+    again = execute(*args)  # the records change no result
+    for a, b in zip(eps, again, strict=True):
+        np.testing.assert_array_equal(np.stack(a.positions), np.stack(b.positions))
+        assert a.executed == b.executed
+
+
+def test_tests_progress_counts_every_test_once(debug_cfg):
+    """Runners that report finished tests themselves and runners that do not both end with the
+    bar at the number of tests; a nested block shares the outer bar."""
+    import types
+
+    from symjax.act.run_tasks import _advance, run_episodes, tests_progress
+
+    def run_batch(scene, engine, qpos, tests, rows, j):
+        _advance(1)  # this runner reports its first test, run_episodes counts the rest
+        return [types.SimpleNamespace(final=tests.goal[i]) for i in rows]
+
+    n = 5
+    with tests_progress(True, 2 * n, "tests") as bar:
+        with tests_progress(True, n, "inner") as inner:
+            assert inner is bar
+            run_episodes(debug_cfg, 2, "cube", n, 0, "cpu", run_batch)  # a batch per height
+        run_episodes(debug_cfg, 1, "cube", n, 0, "cpu", run_batch)
+        assert bar.n == 2 * n
+    with tests_progress(False, n, "off") as off:
+        assert off is None
+        run_episodes(debug_cfg, 1, "cube", n, 0, "cpu", run_batch)  # _advance without a bar
+
+
+def test_outcome_lines(debug_cfg):
+    import types
+
+    from symjax.act.run_tasks import outcome
+
+    goal = np.array([0.7, 0.0, 0.025])
+    ep = types.SimpleNamespace(positions=[goal + [0, 0.1, 0], goal + [0, 0.015, 0]], goal=goal)
+    ep.final = ep.positions[-1]
+    res = {"task": 1, "episodes": [ep], "errors_cm": np.array([1.5])}
+    ok, line = outcome(debug_cfg, res, 0)  # within plan.epsilon = 2 cm; the start was 10 cm off
+    assert ok and line.startswith("reached: error 1.50 cm") and "doing nothing: 10.00 cm" in line
+    res["errors_cm"] = np.array([2.5])
+    assert not outcome(debug_cfg, res, 0)[0]
+    assert len(outcome(debug_cfg, res, 0, short=True)[1]) <= 45
+    res = {"task": 2, "episodes": [ep], "success": np.array([False])}
+    ok, line = outcome(debug_cfg, res, 0)
+    assert not ok and line.startswith("not stacked (ends 1.50 cm")

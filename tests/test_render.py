@@ -67,6 +67,34 @@ def test_gif_has_one_frame_per_kept_point(tmp_path):
     assert np.abs(frames[0] - frames[1]).mean() > 0.5  # the arm moved
 
 
+def test_outcome_is_captioned_on_the_last_step_and_held(tmp_path):
+    if gl_available() is None:
+        pytest.skip("no OpenGL for mujoco.Renderer here (tried egl, osmesa)")
+    from PIL import Image
+
+    scene = build_scene("cube")
+    q0 = scene.home_qpos([0.6, 0.1])
+    path = render_episode(
+        scene, [q0, q0], [_swing(4), _swing(4, -0.6)], tmp_path / "v.gif", n_sub=N_SUB,
+        size=(96, 160), stride=2, fps=10, outcome="missed: error 9.9 cm", ok=False, hold=0.5,
+    )  # fmt: skip
+    with Image.open(path) as im:
+        assert im.n_frames == 2 * 3  # points 0, 2, 4 of each step (GIF merges the held frames)
+        bands = []
+        for k in (0, 3, 5):
+            im.seek(k)
+            bands.append(np.asarray(im.convert("RGB"), np.int16)[-15:])
+        assert im.info["duration"] == 100 + 500  # the last one shows for another 0.5 s
+
+    def caption(band):  # a black band with red (not-ok) text
+        black = (band.max(axis=-1) < 30).mean()
+        red = ((band[..., 0] > 180) & (band[..., 1] < 150) & (band[..., 2] < 150)).sum()
+        return black > 0.6 and red > 20
+
+    assert not caption(bands[0])  # the first step: no outcome yet
+    assert caption(bands[1]) and caption(bands[2])
+
+
 def test_no_gl_prints_the_notice_and_exits_0(tmp_path):
     # both headless backends refuse a PyOpenGL platform other than their own
     env = dict(os.environ, PYOPENGL_PLATFORM="none-such")

@@ -35,6 +35,9 @@ class Agent:
     # its training rows): few-shot categorisation names the nearest seen object by them
     seen_symbols: dict = dataclasses.field(default_factory=dict)
     config: Config | None = None  # the config the agent was made with (agent.json records it)
+    # each action symbol's majority exploration primitive over its training rows (sim.primitives
+    # names), for people reading a plan; empty for folders saved without it
+    action_primitives: dict = dataclasses.field(default_factory=dict)
 
 
 def build_agent(
@@ -62,13 +65,13 @@ def build_agent(
     controller = train_cnmp(
         cfg, ds.arrays["actions"][rows], np.asarray(gammas), out / "cnmp", progress=progress
     )
-    obj = ds.arrays["object"][rows]
+    obj, prim = ds.arrays["object"][rows], ds.arrays["primitive"][rows]
     seen = {
         n: int(np.bincount(zo[obj == j]).argmax())
         for j, n in enumerate(ds.objects)
         if (obj == j).any()
     }
-    agent = Agent(trained, library, controller, seed_index, seen, cfg)
+    agent = Agent(trained, library, controller, seed_index, seen, cfg, action_primitives(za, prim))
     save_agent(agent, cfg, out)
     return agent
 
@@ -97,6 +100,7 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
         "variant": tr.variant,
         "seed": int(tr.seeds[agent.seed_index]),
         "seen_symbols": agent.seen_symbols,
+        "action_primitives": {str(k): v for k, v in agent.action_primitives.items()},
         "effect_norm": tr.norm.to_dict(),
         "cnmp_norm": ctl.norm.to_dict(),
     }
@@ -162,7 +166,18 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
         library = EffectLibrary.load(path / "library.npz")
     except (CheckpointError, ValueError) as exc:
         raise AgentError(f"{path}: {exc}") from None
-    return Agent(trained, library, controller, 0, meta["seen_symbols"], made)
+    named = {int(k): v for k, v in meta.get("action_primitives", {}).items()}
+    return Agent(trained, library, controller, 0, meta["seen_symbols"], made, named)
+
+
+def action_primitives(z_a: np.ndarray, primitive: np.ndarray) -> dict[int, str]:
+    """{action symbol: name of the exploration primitive most of its rows ran} from the training
+    rows' symbols z_a [N] and primitive labels [N]."""
+    from symjax.sim.primitives import PRIMITIVES
+
+    return {
+        int(a): PRIMITIVES[int(np.bincount(primitive[z_a == a]).argmax())] for a in np.unique(z_a)
+    }
 
 
 def abstract_split(make, state: Path | None = None):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -26,6 +27,10 @@ class Episode:
     goal: np.ndarray
     plan: PlanResult
     executed: list = dataclasses.field(default_factory=list)  # [(z_a, t)]
+    z_o: int | None = None  # the object symbol every step was planned with
+    # every plan the episode made, the first and each replan: (steps executed before it, the
+    # drift that caused it in m (None for the first), the PlanResult)
+    plans: list = dataclasses.field(default_factory=list)
     positions: list = dataclasses.field(default_factory=list)  # measured, first = start
     predicted: list = dataclasses.field(default_factory=list)  # library prediction after each step
     replans: int = 0
@@ -96,10 +101,12 @@ def execute(
     start_qpos: np.ndarray,
     goals: np.ndarray,
     params: list[PlanParams] | None = None,
+    on_finished: Callable[[int], None] | None = None,
 ) -> list[Episode]:
     """Plan and execute one test per row of start_qpos [B, nq] / goals [B, 3], all episodes of the
     batch stepping together through the physics engine. params: per test, the planner's settings
-    (obstacles, goal segment; default: cfg.plan's for all). Returns one Episode per test."""
+    (obstacles, goal segment; default: cfg.plan's for all). on_finished(k) is told each time k
+    more episodes have nothing left to execute (progress). Returns one Episode per test."""
     per_test = params or [PlanParams.from_config(cfg.plan)] * len(start_qpos)
     E, allowed = library.for_object(z_o), library.allowed(z_o)
     q = scene.obj_qpos
@@ -108,14 +115,20 @@ def execute(
     for b in range(len(qpos)):
         p0 = qpos[b, q : q + 3].copy()
         times: list = []
-        ep = Episode(
-            goals[b], safe_plan(E, allowed, p0, goals[b], per_test[b], times), plan_ms=times
-        )
+        first = safe_plan(E, allowed, p0, goals[b], per_test[b], times)
+        ep = Episode(goals[b], first, z_o=z_o, plans=[(0, None, first)], plan_ms=times)
         ep.positions.append(p0)
         ep.predicted.append(p0)
         episodes.append(ep)
     partial = _partial_fn(cfg.sim.epilogue_points)
     home = scene.home_qpos()  # arm at home; object and target parts are copied in per step
+    finished: set[int] = set()
+
+    def tell(done: set[int]) -> None:
+        if on_finished is not None and done - finished:
+            on_finished(len(done - finished))
+        finished.update(done)
+
     for k in range(cfg.plan.d_max):
         for b, ep in enumerate(episodes):  # drift check, then replan with the depth that is left
             if (
@@ -123,10 +136,13 @@ def execute(
                 and ep.next_step() is not None
                 and needs_replan(ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta)
             ):
+                drift = float(np.linalg.norm(ep.final - ep.plan.positions[ep.cursor]))
                 left = dataclasses.replace(per_test[b], d_max=cfg.plan.d_max - k)
                 ep.plan, ep.cursor = safe_plan(E, allowed, ep.final, ep.goal, left, ep.plan_ms), 0
+                ep.plans.append((k, drift, ep.plan))
                 ep.replans += 1
         active = [i for i, ep in enumerate(episodes) if ep.next_step() is not None]
+        tell(set(range(len(episodes))) - set(active))
         if not active:
             break
         steps = [episodes[i].next_step() for i in active]
@@ -153,4 +169,49 @@ def execute(
             ep.start_qpos.append(start[i].copy())
             ep.ctrls.append(ctrl[j].copy())
             ep.cursor += 1
+    tell(set(range(len(episodes))))  # the depth ran out for those still going
     return episodes
+
+
+def _cm(a, b) -> float:
+    return 100 * float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
+
+
+def episode_lines(ep: Episode, T: int, primitives: dict | None = None) -> list[str]:
+    """The episode step by step, for people: each plan (the first and every replan, with the
+    drift that caused it), then each step executed under it: its symbols, the control point t of
+    T it was cut at, where the library predicted the object and where it ended up.
+    primitives: {z_a: the primitive its training rows mostly ran} (Agent.action_primitives)."""
+
+    def xyz(p) -> str:
+        return "[" + " ".join(f"{v:.3f}" for v in p) + "]"
+
+    plans = {k: (i, drift, res) for i, (k, drift, res) in enumerate(ep.plans)}
+    lines = []
+    for k in range(len(ep.executed) + 1):
+        if k in plans:
+            i, drift, res = plans[k]
+            ms = f", {ep.plan_ms[i]:.1f} ms" if i < len(ep.plan_ms) else ""
+            head = (
+                "plan:"
+                if drift is None
+                else f"replan after step {k} (the object is {100 * drift:.1f} cm from the "
+                "library's prediction):"
+            )
+            lines.append(
+                f"{head} {res.message} ({len(res.steps)} steps, predicted to end "
+                f"{100 * res.distance:.1f} cm from the goal, {res.expansions} expansions{ms})"
+            )
+        if k == len(ep.executed):
+            break
+        z_a, t = ep.executed[k]
+        name = (primitives or {}).get(z_a)
+        sym = f"z_o={ep.z_o} z_a={z_a}" + (f" ({name})" if name else "")
+        pred, got = ep.predicted[k + 1], ep.positions[k + 1]
+        lines.append(
+            f"  step {k + 1}: {sym} t={t}/{T}  predicted {xyz(pred)}  reached {xyz(got)}  "
+            f"({_cm(pred, got):.1f} cm apart; {_cm(got, ep.goal):.1f} cm from the goal)"
+        )
+    if not ep.executed:
+        lines.append("  nothing executed")
+    return lines

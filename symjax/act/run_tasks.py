@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+
 import numpy as np
 
 from symjax.act.execute import execute
@@ -18,6 +21,35 @@ def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
 
     logits = visual_logits(trained, cfg, [obj], seed_index)
     return int(np.asarray(bits_to_int(binarize(logits)))[0])
+
+
+# the progress bar over tests of the enclosing `tests_progress` block (None: no bar)
+_BAR: contextvars.ContextVar = contextvars.ContextVar("symjax_tests_bar", default=None)
+
+
+@contextlib.contextmanager
+def tests_progress(enabled: bool, total: int, desc: str):
+    """A tqdm bar over `total` tests that every run_episodes inside the block advances, test by
+    test as each finishes where the runner says so (`execute`'s on_finished), else batch by
+    batch. A block inside another shares the outer bar; nothing when not `enabled`.
+    Yields the bar (None when not enabled)."""
+    if not enabled or _BAR.get() is not None:
+        yield _BAR.get()
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc=desc, unit="test") as bar:
+        token = _BAR.set(bar)
+        try:
+            yield bar
+        finally:
+            _BAR.reset(token)
+
+
+def _advance(k: int) -> None:
+    bar = _BAR.get()
+    if bar is not None:
+        bar.update(k)
 
 
 def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: str, run_batch):
@@ -43,7 +75,11 @@ def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: s
                     for i in rows
                 ]
             )
+            bar = _BAR.get()
+            counted = bar.n if bar is not None else 0
             eps = run_batch(scene, engine, qpos, tests, rows, j)
+            if bar is not None:  # what the runner did not count itself
+                _advance(len(rows) - (bar.n - counted))
         finally:
             engine.close()
         for i, ep in zip(rows, eps, strict=True):
@@ -75,7 +111,7 @@ def run_task(
         params = task_params(cfg, tests, scene.half_extent, scene.rest_z)
         return execute(
             cfg, scene, engine, controller, library, z_o, qpos, tests.goal[rows],
-            [params[i] for i in rows],
+            [params[i] for i in rows], on_finished=_advance,
         )  # fmt: skip
 
     out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)
@@ -85,39 +121,67 @@ def run_task(
 
 
 def run_tests(
-    cfg: Config, obj: str, z_o: int, library, controller, backend: str = "auto", tasks=(1, 2)
+    cfg: Config,
+    obj: str,
+    z_o: int,
+    library,
+    controller,
+    backend: str = "auto",
+    tasks=(1, 2),
+    progress: bool = False,
 ) -> dict:
-    """Every run (seed 0..runs-1) of `cfg.plan.tests_per_object` tests of each task on `obj`.
+    """Every run (seed 0..runs-1) of `cfg.plan.tests_per_object` tests of each task on `obj`
+    (`progress`: a bar over them).
 
     -> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool, "task1_steps" /
     "task2_steps": [runs, n] steps executed (0: the plan was empty), "replans": [f], "plan_ms": [f],
     "episodes": {task: episodes of run 0}} (task keys only for `tasks`)."""
     out: dict = {"replans": [], "plan_ms": [], "episodes": {}}
-    for run in range(cfg.plan.runs):
-        for task in tasks:
-            r = run_task(
-                cfg,
-                task,
-                obj,
-                z_o,
-                library,
-                controller,
-                cfg.plan.tests_per_object,
-                seed=run,
-                backend=backend,
-            )
-            if task == 1:
-                out.setdefault("task1_errors_cm", []).append(r["errors_cm"])
-            else:
-                out.setdefault("task2_success", []).append(r["success"])
-            # a test whose first plan is empty executes no step: the robot did nothing
-            steps = [len(ep.executed) for ep in r["episodes"]]
-            out.setdefault(f"task{task}_steps", []).append(steps)
-            out["replans"] += r["replans"].tolist()
-            out["plan_ms"] += [t for ep in r["episodes"] for t in ep.plan_ms]
-            if run == 0:
-                out["episodes"][task] = r["episodes"]
+    n = cfg.plan.tests_per_object
+    with tests_progress(progress, cfg.plan.runs * len(tasks) * n, f"tests {obj}"):
+        for run in range(cfg.plan.runs):
+            for task in tasks:
+                r = run_task(cfg, task, obj, z_o, library, controller, n, seed=run, backend=backend)
+                if task == 1:
+                    out.setdefault("task1_errors_cm", []).append(r["errors_cm"])
+                else:
+                    out.setdefault("task2_success", []).append(r["success"])
+                # a test whose first plan is empty executes no step: the robot did nothing
+                steps = [len(ep.executed) for ep in r["episodes"]]
+                out.setdefault(f"task{task}_steps", []).append(steps)
+                out["replans"] += r["replans"].tolist()
+                out["plan_ms"] += [t for ep in r["episodes"] for t in ep.plan_ms]
+                if run == 0:
+                    out["episodes"][task] = r["episodes"]
     for key in ("task1_errors_cm", "task2_success", "task1_steps", "task2_steps"):
         if key in out:
             out[key] = np.stack(out[key])
     return out
+
+
+def outcome(cfg: Config, res: dict, i: int, short: bool = False) -> tuple[bool, str]:
+    """(success, one line saying so) for test i of a run_task result. Task 1 has no success rule
+    in the paper (its score is the error): here a test succeeds when the object ends within the
+    planner's goal margin (plan.epsilon); the line also gives the error and, for reference, that
+    of doing nothing (the start's distance to the goal). Task 2: stacked or not. short: a line of
+    at most ~45 characters (a video caption)."""
+    ep = res["episodes"][i]
+    if res["task"] == 1:
+        err, idle = res["errors_cm"][i], 100 * np.linalg.norm(ep.positions[0] - ep.goal)
+        ok = bool(err <= 100 * cfg.plan.epsilon)
+        verdict = "reached" if ok else "missed"
+        if short:
+            return ok, f"{verdict}: error {err:.1f} cm (doing nothing {idle:.1f})"
+        return ok, (
+            f"{verdict}: error {err:.2f} cm (goal margin {100 * cfg.plan.epsilon:.0f} cm; "
+            f"doing nothing: {idle:.2f} cm)"
+        )
+    ok = bool(res["success"][i])
+    left = 100 * np.linalg.norm(ep.final - ep.goal)
+    verdict = "stacked" if ok else "not stacked"
+    if short:
+        return ok, f"{verdict} ({left:.1f} cm from the top of the target)"
+    return (
+        ok,
+        f"{verdict} (ends {left:.2f} cm from the stacking position; doing nothing: not stacked)",
+    )

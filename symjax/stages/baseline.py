@@ -30,6 +30,7 @@ def main(
 ) -> dict:
     """-> results dict (also written to out/results.json). objects: names or MJCF paths added to
     cfg.plan.task_objects."""
+    from symjax.act.run_tasks import tests_progress
     from symjax.baselines.dp_plot import plot_learning_curve, read_metrics
     from symjax.baselines.dp_tasks import n_chunks, run_dp_task
     from symjax.baselines.dp_train import param_counts, train_dp
@@ -68,24 +69,24 @@ def main(
     for obj in todo:
         t_obj = time.perf_counter()
         err, succ, errs, succs = [], [], [], []
-        for run in range(cfg.plan.runs):
-            r1, r2 = (
-                run_dp_task(
-                    cfg, task, obj, policy, cfg.plan.tests_per_object, seed=run, backend=backend
+        n = cfg.plan.tests_per_object
+        with tests_progress(progress, cfg.plan.runs * 2 * n, f"dp tests {names[obj]}"):
+            for run in range(cfg.plan.runs):
+                r1, r2 = (
+                    run_dp_task(cfg, task, obj, policy, n, seed=run, backend=backend)
+                    for task in (1, 2)
                 )
-                for task in (1, 2)
-            )
-            err.append(float(r1["errors_cm"].mean()))
-            succ.append(100.0 * float(r2["success"].mean()))
-            errs.append(r1["errors_cm"].round(3).tolist())
-            succs.append(r2["success"].tolist())
-            if run == 0:
-                detail[names[obj]] = {
-                    "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
-                    "task1_executions": r1["executions"].tolist(),
-                    "task2_success": r2["success"].tolist(),
-                    "task2_executions": r2["executions"].tolist(),
-                }
+                err.append(float(r1["errors_cm"].mean()))
+                succ.append(100.0 * float(r2["success"].mean()))
+                errs.append(r1["errors_cm"].round(3).tolist())
+                succs.append(r2["success"].tolist())
+                if run == 0:
+                    detail[names[obj]] = {
+                        "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
+                        "task1_executions": r1["executions"].tolist(),
+                        "task2_success": r2["success"].tolist(),
+                        "task2_executions": r2["executions"].tolist(),
+                    }
         t1[names[obj]] = {METHOD: summary(err)}
         t2[names[obj]] = {METHOD: summary(succ)}
         per_test["task1"][names[obj]] = {METHOD: errs}  # [runs][tests], for paired tests

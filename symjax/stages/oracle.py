@@ -67,7 +67,7 @@ def main(
             lib, table = parts["oracle"]
             runs["oracle"] = (ds.objects.index(obj), lib, IkController(table, half, cfg.sim))
         for method, (z_o, lib, ctl) in runs.items():
-            r = run_tests(cfg, obj, z_o, lib, ctl, backend)
+            r = run_tests(cfg, obj, z_o, lib, ctl, backend, progress=progress)
             t1.setdefault(obj, {})[method] = summary(r["task1_errors_cm"].mean(axis=1))
             t2.setdefault(obj, {})[method] = summary(100.0 * r["task2_success"].mean(axis=1))
             per_test["task1"].setdefault(obj, {})[method] = r["task1_errors_cm"].round(3).tolist()

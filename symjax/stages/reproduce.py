@@ -154,7 +154,7 @@ class Runner:
         from symjax.stages.table2 import main
 
         t0 = time.perf_counter()
-        res = main(self.cfg, self.agent(), self.out / "plan", self.backend)
+        res = main(self.cfg, self.agent(), self.out / "plan", self.backend, self.progress)
         return {"plan_s": res["planner"]["total_s"], "tasks_s": time.perf_counter() - t0}
 
     def stage_oracle(self):
@@ -165,7 +165,7 @@ class Runner:
     def stage_fewshot(self):
         from symjax.stages.table3 import main
 
-        main(self.cfg, self.agent(), self.out / "plan", self.backend)
+        main(self.cfg, self.agent(), self.out / "plan", self.backend, progress=self.progress)
 
     def stage_baseline(self):
         from symjax.stages.baseline import main

@@ -19,8 +19,11 @@ from symjax.stages import paper
 from symjax.stages.paper import table
 
 
-def main(cfg: Config, agent, out: str | Path, backend: str = "auto") -> dict:
-    """Tasks 1 and 2 on every task object with the loaded `agent` -> out/results.json."""
+def main(
+    cfg: Config, agent, out: str | Path, backend: str = "auto", progress: bool = False
+) -> dict:
+    """Tasks 1 and 2 on every task object with the loaded `agent` -> out/results.json
+    (`progress`: a bar over each object's tests)."""
     from symjax.act.run_tasks import object_symbol, run_tests
     from symjax.stages.stats import summary
 
@@ -30,7 +33,7 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto") -> dict:
     plan_ms, expansions = [], []
     for obj in cfg.plan.task_objects:
         z_o = object_symbol(agent.trained, obj, cfg)
-        r = run_tests(cfg, obj, z_o, agent.library, agent.controller, backend)
+        r = run_tests(cfg, obj, z_o, agent.library, agent.controller, backend, progress=progress)
         t1[obj] = {"ours": summary(r["task1_errors_cm"].mean(axis=1))}
         t2[obj] = {"ours": summary(100.0 * r["task2_success"].mean(axis=1))}
         per_test["task1"][obj] = {"ours": r["task1_errors_cm"].round(3).tolist()}

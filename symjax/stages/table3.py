@@ -19,8 +19,16 @@ from symjax.config import Config
 from symjax.stages import paper
 
 
-def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=None) -> dict:
-    """Categorise every novel object and run both tasks with each symbol -> fewshot_results.json."""
+def main(
+    cfg: Config,
+    agent,
+    out: str | Path,
+    backend: str = "auto",
+    objects=None,
+    progress: bool = False,
+) -> dict:
+    """Categorise every novel object and run both tasks with each symbol -> fewshot_results.json
+    (`progress`: a bar over each object's tests)."""
     from symjax.act.run_tasks import run_tests
     from symjax.fewshot import categorise
     from symjax.sim.objects import resolve_object
@@ -48,7 +56,9 @@ def main(cfg: Config, agent, out: str | Path, backend: str = "auto", objects=Non
             runs[method] = (
                 runs["ours"]
                 if same
-                else run_tests(cfg, obj, z_o, agent.library, agent.controller, backend)
+                else run_tests(
+                    cfg, obj, z_o, agent.library, agent.controller, backend, progress=progress
+                )
             )
         t1[name], t2[name] = {}, {}
         for m, r in runs.items():  # the figure's error bars are the intervals over the tests
