@@ -203,6 +203,35 @@ def cmd_render(args, cfg: Config) -> None:
     print(f"{sum(done)} of {len(done)} tests succeeded")
 
 
+def cmd_view(args, cfg: Config) -> None:
+    """The test `plan` runs, printed as `plan` prints it, then replayed in MuJoCo's viewer.
+    Without a display: a ViewerError (exit 2) before anything loads, naming `symjax render`."""
+    from symjax.viewer import ViewerError, display_problem
+
+    why = display_problem()
+    if why is not None:
+        raise ViewerError(
+            f"{why}: the interactive viewer needs a display; `symjax render` (same flags) films "
+            "the same test headless into OUT/videos/"
+        )
+    from symjax.act.execute import episode_lines
+    from symjax.act.run_tasks import outcome
+    from symjax.sim.scene import build_scene
+    from symjax.viewer import trajectory, view
+
+    obj, agent, res = _planned_test(args, cfg)
+    ep, tests = res["episodes"][0], res["tests"]
+    print("\n".join(episode_lines(ep, cfg.sim.T, agent.action_primitives)))
+    print(outcome(cfg, res, 0)[1])
+    scene = build_scene(args.object, None if args.task == 1 else float(tests.target_height[0]))
+    starts = ep.start_qpos or [
+        scene.home_qpos(tests.start[0], None if args.task == 1 else tests.target_xy[0])
+    ]
+    print("replaying in the viewer; close its window to end", flush=True)
+    dt = cfg.sim.n_sub * cfg.sim.timestep  # one control interval: real time
+    view(scene, trajectory(scene, starts, ep.ctrls, cfg.sim.n_sub), dt, ep.goal)
+
+
 def cmd_fewshot(args, cfg: Config) -> None:
     from symjax.fewshot import categorise
     from symjax.sim.objects import resolve_object
@@ -370,6 +399,21 @@ def build_parser(preset: str = "quick") -> argparse.ArgumentParser:
     r.add_argument("--tests", type=int, default=2, help="how many seeded tests to film")
     r.add_argument("--seed", type=int, default=0, help="the first test's seed")
     r.set_defaults(func=cmd_render)
+
+    vw = sub.add_parser(
+        "view",
+        help="replay one planned test in MuJoCo's interactive viewer (needs a display)",
+        description="Plans and executes the test `symjax plan` does, prints it, then replays it "
+        "in MuJoCo's viewer until its window is closed. Without a display (no DISPLAY or "
+        "WAYLAND_DISPLAY, or MUJOCO_GL=egl|osmesa) it says so in one line and exits 2: "
+        "`symjax render` films the same test headless.",
+    )
+    common(vw, "runs/{preset}/plan")
+    vw.add_argument("--agent", required=True, help=agent_help)
+    vw.add_argument("--task", type=int, choices=[1, 2], default=1)
+    vw.add_argument("--object", default="cube", help="object name or MJCF path")
+    vw.add_argument("--seed", type=int, default=0, help="which seeded test")
+    vw.set_defaults(func=cmd_view)
 
     fs = sub.add_parser("fewshot", help="object symbol of a novel object from a few demos")
     common(fs, "runs/{preset}/plan")
