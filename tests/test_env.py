@@ -53,7 +53,7 @@ def cfg(debug_cfg):
 def test_check_env_and_the_episode_rules(cfg):
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("symjax/Task2-v0", cfg=cfg, obj="cube", chunk=25)
+    env = gym.make("symjax/Task2-v0", cfg=cfg, obj="cube", chunk=cfg.sim.T)
     check_env(env.unwrapped, skip_render_check=True)
     from symjax.act.tasks import task2_tests
     from symjax.sim.scene import build_scene
@@ -64,19 +64,22 @@ def test_check_env_and_the_episode_rules(cfg):
     np.testing.assert_allclose(obs["goal"], tests.goal[1])
     np.testing.assert_allclose(obs["target"], [*tests.target_xy[1], tests.target_height[1]])
     assert (info["test"], info["seed"], info["stacked"]) == (1, 1, False)
-    hold = {"ctrl": np.tile(HOME_CTRL, (25, 1)), "end": 0}
+    T = cfg.sim.T
+    hold = {"ctrl": np.tile(HOME_CTRL, (T, 1)), "end": 0}
     steps = 0
     terminated = False
-    while not terminated:  # 2 chunks of 25 cover T = 50: each execution is then released
+    while not terminated:  # one chunk of T covers a primitive: each execution is then released
         obs, reward, terminated, truncated, info = env.step(hold)
         steps += 1
         assert not truncated and abs(reward) < 1e-4  # the arm at home never touches the cube
-    assert steps == 2 * cfg.plan.d_max and info["executions"] == cfg.plan.d_max
-    assert obs["executions_left"] == 0 and info["trace"].shape == (25, 3)
+    assert steps == cfg.plan.d_max and info["executions"] == cfg.plan.d_max
+    assert obs["executions_left"] == 0 and info["trace"].shape == (T, 3)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(hold)
-    env.reset()  # no seed: the next test of the same set
-    assert (env.unwrapped._test, env.unwrapped._seed) == (0, 1)
+    _, info = env.reset()  # no seed: the next test of the same set
+    assert (info["test"], info["seed"]) == (0, 1)
+    with pytest.raises(ValueError, match="action end"):
+        env.step(hold | {"end": 3})
     with pytest.raises(ValueError, match="test 5"):
         env.reset(options={"test": 5})
     env.close()

@@ -166,6 +166,8 @@ class TaskEnv(gym.Env):
         if ctrl.shape != (self.chunk, 7):
             raise ValueError(f"action ctrl must be [{self.chunk}, 7], got {list(ctrl.shape)}")
         end = int(action["end"])
+        if end not in (CONTINUE, RELEASE, HOME):
+            raise ValueError(f"action end must be 0 (continue), 1 (release) or 2 (home), got {end}")
         self._carry, roll = run_chunk(self.engine, self._carry, ctrl[None])
         self._trace = self.scene.sensor(roll.sensordata[0], "object_pos").astype(np.float32)
         if end == CONTINUE and self._carry.points >= self.max_points:
