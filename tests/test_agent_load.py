@@ -46,45 +46,13 @@ def _eager_load(path):
 
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory, debug_cfg):
-    """(cfg, folder): a debug agent with deterministic non-trivial weights, saved by save_agent;
-    its library random effects of a few cm with full support (built abstractly: the eager build is
-    the reference's, below)."""
-    import jax
-    from flax import nnx
-
-    from symjax.act.agent import Agent, abstract_split, jax_stack, save_agent
-    from symjax.library import EffectLibrary
-    from symjax.models.cnmp import CNMP
-    from symjax.sim.scene import HOME_CTRL
-    from symjax.train.cnmp_loop import Controller, TrajNorm
-    from symjax.train.data import Norm
-    from symjax.train.loop import Trained, build_model
+    """(cfg, folder): a debug agent with deterministic weights (tests/agent_folder.py)."""
+    from agent_folder import random_agent
 
     cfg = dataclasses.replace(
         debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
     )
-    m = cfg.model
-    rng = np.random.default_rng(0)
-
-    def fill(tree):
-        return jax.tree.map(lambda x: (0.1 * rng.normal(size=x.shape)).astype(x.dtype), tree)
-
-    graphdef, params, rest = abstract_split(lambda: build_model(cfg, "ours", 3))
-    norm = Norm(
-        np.zeros(7, np.float32), np.full(7, 0.05, np.float32),
-        HOME_CTRL.astype(np.float32), np.full(7, 0.3, np.float32),
-    )  # fmt: skip
-    trained = Trained(cfg, "ours", (3,), graphdef, jax_stack(fill(params)), rest, norm, None)
-    G = m.s_a + m.s_o + 3
-    c_graph, c_params, c_rest = abstract_split(lambda: CNMP(G, cfg.cnmp, nnx.Rngs(0)))
-    traj = TrajNorm(HOME_CTRL.astype(np.float32), np.full(7, 0.05, np.float32))
-    ctl = Controller(c_graph, fill(c_params), c_rest, traj, cfg.sim.T, m.s_o, m.s_a)
-    E = rng.normal(0, 0.03, (2**m.s_o, 2**m.s_a, cfg.sim.T, 3)).astype(np.float32)
-    library = EffectLibrary(E, np.full((2**m.s_o, 2**m.s_a), 5), 1)
-    out = tmp_path_factory.mktemp("agent") / "agent"
-    save_agent(Agent(trained, library, ctl, 0, {"cube": 0}, cfg, {1: "push", 3: "pick_place_y"}),
-               cfg, out)  # fmt: skip
-    return cfg, out
+    return cfg, random_agent(cfg, tmp_path_factory.mktemp("agent") / "agent")
 
 
 def _leaves(*trees):

@@ -186,3 +186,27 @@ def test_library_decoded_again_when_another_device_built_it(decoder_and_library)
     np.testing.assert_array_equal(redone.support, library.support)
     far = EffectLibrary(library.E + np.float32(0.01), library.support, library.threshold)
     assert _checked(decoder, far)[0] is None
+
+
+def test_agent_timing_in_a_fresh_interpreter(tmp_path, debug_cfg, monkeypatch):
+    """bench_agent: load and plan times of an agent folder, measured in a fresh interpreter; the
+    second load and the warm plan are the repeated calls; the markdown states them."""
+    import dataclasses
+
+    from agent_folder import random_agent
+
+    from symjax.bench.agent import bench_agent
+    from symjax.bench.report import _agent_md
+
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
+    )
+    path = random_agent(cfg, tmp_path / "agent")
+    monkeypatch.setenv("SYMJAX_XLA_CACHE", "off")  # nothing of this test's compiles kept on disk
+    r = bench_agent(path, "cpu", cli=False)
+    positive_finite(r, ["imports_s", "load_s", "load_again_s", "plan_first_s", "plan_warm_s"])
+    assert r["xla_cache"] is None and "cli_plan_s" not in r
+    assert r["test"] == {"task": 1, "object": "cube", "seed": 0, "backend": "cpu"}
+    assert 1 <= r["steps"] <= cfg.plan.d_max and 0 <= r["replans"] < cfg.plan.d_max
+    md = _agent_md(r | {"cli_plan_s": 9.5}, str(path))
+    assert f"load {r['load_s']:.2f} s" in md and "One `symjax plan` call, start to end: 9.5 s" in md

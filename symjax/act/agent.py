@@ -223,10 +223,10 @@ def abstract_split(make, state: Path | None = None):
 def jax_stack(tree):
     """A leading seed axis of one on every leaf (the layout of Trained.params)."""
     import jax
-    import jax.numpy as jnp
 
-    # on the host: jnp indexing would compile one expand_dims per leaf shape
-    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[None]), tree)
+    # on the host, then one transfer per leaf: jnp.asarray and jnp indexing would each compile a
+    # small program per leaf shape (seconds for a network)
+    return jax.tree.map(lambda x: jax.device_put(np.asarray(x)[None]), tree)
 
 
 def train_agent(

@@ -187,12 +187,15 @@ def bench_plan(
     data: str | Path | None = None,
     naive_tests: int = 30,
     progress: bool = False,
+    agent_timing: bool = True,
 ) -> dict:
     """Planner latency on the agent's library over the tests of `cfg` (its task objects,
     tests_per_object, run 0). Object symbols come from the agent's effect network; without it
-    every object symbol with support is planned for, and the naive planner is not run."""
+    every object symbol with support is planned for, and the naive planner is not run.
+    agent_timing: also the agent's load and `symjax plan` times (`bench.agent.bench_agent`)."""
     from symjax.act.agent import load_agent
     from symjax.act.run_tasks import object_symbol
+    from symjax.bench.agent import bench_agent
     from symjax.bench.naive_planner import DecoderEffects
 
     agent_dir = resolve_agent(cfg, agent, data, progress)
@@ -221,6 +224,8 @@ def bench_plan(
         out["naive"] = why
     if redecoded is not None:
         out["library_redecoded_max_diff_m"] = redecoded
+    if agent_timing:
+        out["agent_timing"] = bench_agent(agent_dir, cfg.collect.backend)
     return out
 
 

@@ -121,7 +121,24 @@ def _plan_md(res: dict) -> list[str]:
             )
     else:
         lines += ["", f"Decoder-in-the-loop A*: not measured ({p['naive']})."]
+    if "agent_timing" in p:
+        lines += ["", _agent_md(p["agent_timing"], p["agent"])]
     return lines
+
+
+def _agent_md(a: dict, agent: str) -> str:
+    t = a["test"]
+    line = (
+        f"The agent `{agent}` in a fresh interpreter: load {a['load_s']:.2f} s (after "
+        f"{a['imports_s']:.1f} s of imports; {a['load_again_s']:.2f} s the second time). The test "
+        f"`symjax plan` runs (task {t['task']}, {t['object']}, seed {t['seed']}, {t['backend']} "
+        f"physics: object symbol, plan, {a['steps']} steps executed, {a['replans']} replans): "
+        f"{a['plan_first_s']:.2f} s the first time in the process (tracing and compiling), "
+        f"{a['plan_warm_s']:.2f} s warm, of which A* {a['planner_ms_warm']:.1f} ms."
+    )
+    if "cli_plan_s" in a:
+        line += f" One `symjax plan` call, start to end: {a['cli_plan_s']:.1f} s."
+    return line
 
 
 def to_markdown(res: dict) -> str:
