@@ -96,6 +96,8 @@ def planning_chart(res: dict, objects: list[str], png: Path) -> Path | None:
                        edgecolor="black", linewidth=0.3, error_kw={"linewidth": 0.8},
                        label=None if m in labelled else label)  # fmt: skip
                 labelled.add(m)
+                if v == 0:  # a bar of height 0 is invisible: a square on the axis says whose it is
+                    ax.plot(xk, 0, "s", color=colour, markersize=4, clip_on=False, zorder=3)
                 if cut:
                     box = {"facecolor": "white", "pad": 1, "linewidth": 0}
                     ax.text(xk, 0.98 * top, f"{v:.0f}", ha="center", va="top", rotation=90,
