@@ -151,3 +151,36 @@ def test_action_primitives_is_the_majority_per_symbol():
     z_a = np.array([0, 0, 0, 2, 2, 5])
     prim = np.array([1, 1, 0, 2, 0, 0])  # 2: a tie, the first primitive wins (bincount argmax)
     assert action_primitives(z_a, prim) == {0: "pick_place_x", 2: "push", 5: "push"}
+
+
+def test_abstract_split_rebuilds_rng_state_and_fixed_buffers():
+    """Non-Param state of another kind than the debug network's: a dropout's RNG key and count
+    and a buffer computed from constants come out as eager construction makes them; the params
+    stay abstract."""
+    import jax
+    import jax.numpy as jnp
+    from flax import nnx
+
+    from symjax.act.agent import abstract_split
+
+    class Net(nnx.Module):
+        def __init__(self, rngs):
+            self.lin = nnx.Linear(3, 4, rngs=rngs)
+            self.drop = nnx.Dropout(0.5, rngs=rngs)
+            self.buf = nnx.Variable(jnp.cos(jnp.arange(5.0)) * 3)
+
+    def make():
+        return Net(nnx.Rngs(params=1, dropout=7))
+
+    graphdef, params, rest = abstract_split(make)
+    g0, p0, r0 = nnx.split(make(), nnx.Param, ...)
+    assert graphdef == g0
+    assert all(isinstance(x, jax.ShapeDtypeStruct) for x in jax.tree.leaves(params))
+    assert jax.tree.structure(params) == jax.tree.structure(p0)
+    got, want = jax.tree.leaves(rest), jax.tree.leaves(r0)
+    assert len(got) == len(want) >= 3  # the key, the count, the buffer
+    for a, b in zip(got, want, strict=True):
+        if jax.dtypes.issubdtype(b.dtype, jax.dtypes.prng_key):
+            a, b = jax.random.key_data(a), jax.random.key_data(b)
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -92,8 +92,14 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     agent.library.save(out / "library.npz")
     save_arrays(out / "effect_net.npz", seed_params)
     save_arrays(out / "cnmp.npz", ctl.params)
-    save_arrays(out / STATE_FILES[0], tr.rest)
-    save_arrays(out / STATE_FILES[1], ctl.rest)
+    for name, rest in zip(STATE_FILES, (tr.rest, ctl.rest), strict=True):
+        # typed PRNG keys have no npz form: such state is rebuilt at load instead
+        if not any(
+            jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) for x in jax.tree.leaves(rest)
+        ):
+            save_arrays(out / name, rest)
+        else:
+            (out / name).unlink(missing_ok=True)
     meta = {
         "format": AGENT_FORMAT,
         "config": cfg.to_dict(),
@@ -207,7 +213,8 @@ def abstract_split(make, state: Path | None = None):
     closed = jax.make_jaxpr(split)()
     abstract_rest = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), box["rest"])
     if state is not None and Path(state).exists():
-        return box["graphdef"], box["params"], load_arrays(state, abstract_rest)
+        rest = jax.tree.map(jax.device_put, load_arrays(state, abstract_rest))
+        return box["graphdef"], box["params"], rest
     jaxpr = closed.jaxpr
     needed = {v for v in jaxpr.outvars if isinstance(v, Var)}
     kept = []
