@@ -1,5 +1,6 @@
 """`symjax view`: headless it says so in one line, names `symjax render` and exits 2 before
-loading anything; it takes plan's flags; the replayed trajectory is each step's run again."""
+loading anything; it takes plan's flags; the replayed trajectory is each step's run again.
+`symjax plan`, whose test view replays, prints every plan and step and the do-nothing score."""
 
 import os
 import subprocess
@@ -52,3 +53,33 @@ def test_trajectory_is_every_step_run_again():
     np.testing.assert_array_equal(qs[:7], replay(scene, q0, ctrl, 5))
     still = trajectory(scene, [q0], [], n_sub=5)  # nothing executed: the start alone
     assert still.shape == (1, scene.m.nq)
+
+
+def test_cli_plan_prints_every_step_and_the_do_nothing_score(tmp_path, debug_cfg, capsys):
+    import dataclasses
+    import re
+
+    from agent_folder import random_agent
+
+    from symjax.cli import main
+
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
+    )
+    path = random_agent(cfg, tmp_path / "agent")
+    argv = ["plan", "--preset", "debug", "--backend", "cpu", "--quiet", "--agent", str(path)]
+    assert main(argv + ["--out", str(tmp_path / "out")]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    start, goal = (
+        np.array(re.search(rf"{k} \[([^\]]*)\]", lines[0]).group(1).split(), float)
+        for k in ("start", "goal")
+    )
+    assert lines[1].startswith("plan: ")
+    steps = [ln for ln in lines if ln.startswith("  step ")]
+    n, replans = map(int, re.match(r"(\d+) steps, (\d+) replans;", lines[-1]).groups())
+    assert len(steps) == n >= 1 and sum(ln.startswith("replan after") for ln in lines) == replans
+    for k, ln in enumerate(steps, 1):
+        assert re.match(rf"  step {k}: z_o=\d+ z_a=\d+( \(\w+\))? t=\d+/{cfg.sim.T} ", ln), ln
+    idle = float(re.search(r"doing nothing: ([\d.]+) cm", lines[-1]).group(1))
+    # start and goal printed to 1 mm: each coordinate of their difference is off by <= 0.1 cm
+    assert abs(idle - 100 * np.linalg.norm(goal - start)) <= 0.1 * np.sqrt(3) + 0.005
