@@ -116,6 +116,35 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     return out
 
 
+def read_agent_meta(path: str | Path) -> dict:
+    """The agent folder's agent.json, checked for its format and its config."""
+    path = Path(path)
+    try:
+        meta = json.loads((path / "agent.json").read_text())
+    except FileNotFoundError:
+        raise AgentError(
+            f"{path} holds no agent (no agent.json): build one with the cnmp stage"
+        ) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise AgentError(f"{path}/agent.json is unreadable ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != AGENT_FORMAT:
+        got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+        raise AgentError(f"{path}: agent format {got} is not {AGENT_FORMAT}")
+    if not isinstance(meta.get("config"), dict):
+        raise AgentError(f"{path}/agent.json records no config: rebuild the agent")
+    return meta
+
+
+def read_agent_config(path: str | Path) -> Config:
+    """The config an agent folder was made with (its agent.json), without loading weights."""
+    from symjax.config import from_dict
+
+    try:
+        return from_dict(read_agent_meta(path)["config"])
+    except (TypeError, ValueError) as exc:
+        raise AgentError(f"{path}/agent.json holds an unreadable config ({exc})") from None
+
+
 def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
     """The agent saved in folder `path` (no training). With `cfg`, the agent must have been made
     under the same model, training and CNMP settings (AgentError names the first that differs)."""
@@ -129,16 +158,7 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
     from symjax.train.loop import Trained, build_model
 
     path = Path(path)
-    try:
-        meta = json.loads((path / "agent.json").read_text())
-    except FileNotFoundError:
-        raise AgentError(
-            f"{path} holds no agent (no agent.json): build one with the cnmp stage"
-        ) from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise AgentError(f"{path}/agent.json is unreadable ({exc})") from None
-    if meta.get("format") != AGENT_FORMAT:
-        raise AgentError(f"{path}: agent format {meta.get('format')} is not {AGENT_FORMAT}")
+    meta = read_agent_meta(path)
     made = from_dict(meta["config"])
     if cfg is not None:
         diff = [
