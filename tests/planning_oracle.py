@@ -7,7 +7,6 @@ from typing import Any
 import numpy as np
 
 from symjax.planning.domain import (
-    DEFAULT_PARAMS,
     PlanParams,
     PlanResult,
     blocked,
@@ -25,7 +24,7 @@ def brute_force(
     allowed: Any,
     start: Any,
     goal: Any,
-    params: PlanParams = DEFAULT_PARAMS,
+    params: PlanParams,
     max_sequences: int = 2_000_000,
 ) -> PlanResult:
     """Reference for tests on tiny libraries: every in-bounds sequence of at most d_max steps,

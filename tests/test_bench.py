@@ -1,6 +1,7 @@
 """`symjax bench` collect / train / plan: schema and finite positive numbers; naive A* = library
 A*."""
 
+import dataclasses
 import json
 import math
 
@@ -43,14 +44,14 @@ def test_train_schema(debug_cfg):
 
 
 def test_naive_equals_library_planner(debug_cfg, decoder_and_library):
-    """Same (numpy) search: with effects bit-identical to the library's (the library taken from
+    """Same (plain) search: with effects bit-identical to the library's (the library taken from
     the same jitted call) every field of the result agrees; the decoder runs once per expanded
     node plus once at the root. Against the library built by `decode_all`, the plans agree."""
     from symjax.bench.naive_planner import naive_plan
     from symjax.planning import PlanParams, plan
 
     decoder, library = decoder_and_library
-    params = PlanParams(max_expansions=200)
+    params = dataclasses.replace(PlanParams.from_config(debug_cfg.plan), max_expansions=200)
     rng = np.random.default_rng(0)
     start = np.array([0.65, 0.0, 0.025])
     n_reached = 0
@@ -92,7 +93,7 @@ def test_plan_schema(debug_cfg, decoder_and_library):
     assert r["engine"].startswith("compiled")
     q = r["numpy_engine"]  # the two library engines on the same tests
     assert q["plans"] == len(cases) and q["same_reached_pct"] == 100.0
-    assert 0 <= q["max_cost_diff_m"] < 0.01
+    assert q["same_cost_pct"] == 100.0 and q["max_cost_diff_m"] == 0.0  # node for node
     positive_finite(r, ["library_numpy_median_ms_same_tests", "speedup_same_search"])
     assert r["speedup"] == pytest.approx(r["naive_median_ms"] / r["library_median_ms_same_tests"])
 

@@ -34,17 +34,18 @@ class HomeController:
         return np.broadcast_to(theta0, (len(np.atleast_1d(z_a)), 5, 7)).astype(np.float32)
 
 
-def test_safe_plan_turns_a_refused_start_into_an_empty_plan_but_not_a_bad_engine():
+def test_safe_plan_turns_a_refused_start_into_an_empty_plan_but_not_a_bad_engine(debug_cfg):
     from symjax.planning import PlanParams
 
     lib = np.zeros((1, 2, 3))
     lib[0, :, 0] = [0.05, 0.1]
     off_table = np.array([0.1, 0.0, 0.02])  # outside the planning bounds
+    params = PlanParams.from_config(debug_cfg.plan)
     times = []
-    res = safe_plan(lib, np.ones(1, bool), off_table, off_table + 0.1, PlanParams(), times)
+    res = safe_plan(lib, np.ones(1, bool), off_table, off_table + 0.1, params, times)
     assert not res.reached and res.message.startswith("not planned:") and len(times) == 1
     with pytest.raises(ValueError, match="unknown planner engine"):
-        safe_plan(lib, np.ones(1, bool), off_table, off_table + 0.1, PlanParams(), engine="gpu")
+        safe_plan(lib, np.ones(1, bool), off_table, off_table + 0.1, params, engine="gpu")
 
 
 def test_drift_above_delta_triggers_a_replan(debug_cfg):

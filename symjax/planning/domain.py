@@ -8,11 +8,13 @@ import itertools
 from typing import Any
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 
 @dataclasses.dataclass(frozen=True)
 class PlanParams:
-    """A* settings; mirrors `symjax.config.PlanConfig` (bounds_z is planner-only).
+    """A* settings: `symjax.config.PlanConfig`'s (`from_config`, no defaults of their own) and
+    the planner-only ones below.
 
     Bounds are the box the object may be planned into (m, world frame); `grid` is the closed-set
     cell (m); `min_t` the shortest partial execution (control points, 1-based); `gauge_facets`
@@ -20,16 +22,16 @@ class PlanParams:
     0: the distance bound alone).
     """
 
-    d_max: int = 4
-    epsilon: float = 0.02
-    action_cost: float = 0.02
-    max_expansions: int = 20000
-    grid: float = 0.01
-    min_t: int = 1
+    d_max: int
+    epsilon: float
+    action_cost: float
+    max_expansions: int
+    grid: float
+    min_t: int
+    bounds_x: tuple[float, float]
+    bounds_y: tuple[float, float]
+    bounds_z: tuple[float, float] = (-0.05, 0.6)  # below the table to above any lift (m)
     gauge_facets: int = 8
-    bounds_x: tuple[float, float] = (0.25, 1.15)
-    bounds_y: tuple[float, float] = (-0.55, 0.55)
-    bounds_z: tuple[float, float] = (-0.05, 0.6)
     # the goal is the vertical segment goal ± (0, 0, goal_span) (m) grown by epsilon; 0: a ball
     goal_span: float = 0.0
     # boxes (x0, y0, z0, x1, y1, z1) that the object's predicted path may not enter: a
@@ -59,15 +61,14 @@ class PlanParams:
             raise ValueError(f"PlanParams breaks: {', '.join(bad)} (got {self})")
 
     @classmethod
-    def from_config(cls, cfg: Any) -> PlanParams:
-        """Copy the fields that `cfg` (a `PlanConfig` or any object) has; the rest keep defaults."""
-        kw: dict[str, Any] = {}
-        for f in dataclasses.fields(cls):
-            if hasattr(cfg, f.name):
-                value = getattr(cfg, f.name)
-                is_bounds = f.name.startswith("bounds")
-                kw[f.name] = tuple(float(v) for v in value) if is_bounds else value
-        return cls(**kw)
+    def from_config(cls, cfg: Any, **planner: Any) -> PlanParams:
+        """The settings of `cfg` (a `PlanConfig`) with the planner-only ones in `planner`
+        (bounds_z, gauge_facets, goal_span, obstacles)."""
+        shared = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
+        kw = {name: getattr(cfg, name) for name in shared}
+        for name in ("bounds_x", "bounds_y"):
+            kw[name] = tuple(float(v) for v in kw[name])
+        return cls(**kw, **planner)
 
     @property
     def low(self) -> np.ndarray:
@@ -83,9 +84,6 @@ class PlanParams:
     def boxes(self) -> np.ndarray:
         """The obstacles as float64 [n, 6] (n = 0 without any)."""
         return np.asarray(self.obstacles, np.float64).reshape(-1, 6)
-
-
-DEFAULT_PARAMS = PlanParams()
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -254,8 +252,6 @@ def gauge_facets(effects: np.ndarray, cost: np.ndarray) -> np.ndarray:
     pts = effects[ok] / cost[ok, None]
     a = np.zeros((0, 3))
     if len(pts) >= 3:
-        from scipy.spatial import ConvexHull, QhullError
-
         try:
             eq = ConvexHull(np.vstack([np.zeros(3), pts])).equations  # n · x + c <= 0 inside
             off = -eq[:, 3]
