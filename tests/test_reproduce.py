@@ -11,13 +11,13 @@ from pathlib import Path
 import pytest
 
 
-def symjax_cli(*args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+def symjax_cli(*args: str, timeout: int = 300, cwd=None) -> subprocess.CompletedProcess:
     """The installed `symjax` console script (beside this interpreter), as a user runs it."""
     exe = Path(sys.executable).with_name("symjax")
     assert exe.exists(), f"no console script at {exe}: install the project (pip install -e .)"
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     return subprocess.run(
-        [str(exe), *args], capture_output=True, text=True, timeout=timeout, env=env
+        [str(exe), *args], capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd
     )
 
 
