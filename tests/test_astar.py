@@ -411,10 +411,9 @@ def test_transitions_cache_follows_the_values():
     assert len(transitions(lib, both, params_with(grid=1.0)).cost) == 1
 
 
-def test_compiled_search_grows_its_arrays():
-    """A long search outgrows the kernel's first 256 expanded nodes and uses up heads of 16
-    successors: it grows its arrays, selects the next heads, and finds the cost the numpy search
-    finds (a grid fine enough for exact costs)."""
+def test_compiled_search_refills_its_heads():
+    """A long search uses up heads of 16 successors: it selects the next heads and finds the
+    plan the numpy search finds (a grid fine enough for exact costs)."""
     rng = np.random.default_rng(4)
     lib = random_library(rng, 8, 10)
     goal = START + lib[1, 4] + lib[5, 9] + lib[2, 7]
@@ -422,8 +421,11 @@ def test_compiled_search_grows_its_arrays():
     res = plan(lib, np.ones(8, bool), START, goal, params, "numba")
     assert res.expansions > 512
     ref = plan(lib, np.ones(8, bool), START, goal, params, "numpy")
-    assert res.reached and ref.reached
-    assert res.cost == pytest.approx(ref.cost, abs=1e-9)
+    assert res.reached and (res.steps, res.cost, res.expansions) == (
+        ref.steps,
+        ref.cost,
+        ref.expansions,
+    )
     check_consistent(res, lib, START, goal, params)
 
 

@@ -12,8 +12,14 @@ import numpy as np
 from flax import nnx
 
 from symjax.models.bottleneck import int_to_bits
-from symjax.planning.astar import closest_plan, links, path, score, scorer
-from symjax.planning.domain import PlanParams, PlanResult, check_start_goal, goal_distance
+from symjax.planning.astar import closest_plan, links, path, score
+from symjax.planning.domain import (
+    PlanParams,
+    PlanResult,
+    check_start_goal,
+    goal_distance,
+    search_facets,
+)
 from symjax.planning.domain import reached as reached_message
 from symjax.planning.domain import transitions as make_transitions
 
@@ -76,7 +82,7 @@ def naive_plan(
     if d0 <= params.epsilon:
         msg = "start already within epsilon of the goal: empty plan"
         return PlanResult([], p0[None], True, d0, 0.0, 0, msg)
-    s = scorer(tr, p0, goal, params)
+    facets = search_facets(tr, p0, goal, params)
     per_cell = 1.0 / params.grid
     nodes: list[tuple] = []  # the expanded: position, g, depth, parent expansion, row
     queued: list[tuple[np.ndarray, np.ndarray]] = []  # per expansion: kept rows by (f, row), f
@@ -111,7 +117,7 @@ def naive_plan(
         e = len(nodes)
         nodes.append((p, g, d, src, m))
         # the model at this node: the same rows as the root's (the effects do not depend on p)
-        fa, dist = score(s, decoded(), p, g, d)
+        fa, dist = score(decoded(), params, goal, facets, p, g, d)
         generated += int(np.isfinite(dist).sum())
         k = int(np.argmin(dist))
         if (dist[k], d + 1) < best[:2]:

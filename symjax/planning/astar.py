@@ -4,7 +4,7 @@ node at a time), the specification that the numba kernel of `compiled.py` runs f
 from __future__ import annotations
 
 import heapq
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -109,45 +109,28 @@ def resolve_engine(engine: str) -> str:
     return "numba"
 
 
-class Scorer(NamedTuple):
-    """What scoring a node's successors needs besides the moves (`scorer`, `score`): goal [3],
-    params, the gauge facets fac [K, 3] and fac_eps [K] (`domain.search_facets`), the longest
-    move and the boxes [b, 6]."""
-
-    goal: np.ndarray
-    params: PlanParams
-    fac: np.ndarray
-    fac_eps: np.ndarray
-    max_step: float
-    boxes: np.ndarray
-
-
-def scorer(tr: Transitions, p0: np.ndarray, goal: np.ndarray, params: PlanParams) -> Scorer:
-    """The Scorer of one search over tr from p0 to goal."""
-    fac, fac_eps = search_facets(tr, p0, goal, params)
-    return Scorer(goal, params, fac, fac_eps, tr.max_step, params.boxes)
-
-
 def score(
-    s: Scorer, tr: Transitions, p: np.ndarray, g: float, depth: int
-) -> tuple[np.ndarray, np.ndarray]:
+    tr: Transitions, params: PlanParams, goal: np.ndarray, facets: tuple, p: np.ndarray, g: float,
+    depth: int,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """f [M] of the successors p + tr.effects of node p [3] (cost g, at depth), inf for those
     dropped, and their distance [M] to the goal, inf for those out of the bounds or through an
-    obstacle. The arithmetic, operation for operation, of the kernel's `_successor_f`."""
-    P = s.params
+    obstacle; facets: the search's (fac [K, 3], fac_eps [K]) of `domain.search_facets`. The
+    arithmetic, operation for operation, of the kernel's `_successor_f`."""
     x = p + tr.effects  # [M, 3]
-    dist = goal_distance((x - s.goal).T, P.goal_span)
-    inside = in_bounds(x, P)
-    if len(s.boxes):
-        inside &= ~blocked(tr, p[None], s.boxes)[0]
-    gap = np.maximum(0.0, dist - P.epsilon)
-    ratio = gap * (1.0 / s.max_step if s.max_step > 0 else 1.0) - _SLACK
+    dist = goal_distance((x - goal).T, params.goal_span)
+    inside = in_bounds(x, params)
+    if params.obstacles:
+        inside &= ~blocked(tr, p[None], params.boxes)[0]
+    gap = np.maximum(0.0, dist - params.epsilon)
+    ratio = gap * (1.0 / tr.max_step if tr.max_step > 0 else 1.0) - _SLACK
     need = np.where(gap > 0, np.maximum(1.0, np.ceil(ratio)), 0.0)
-    at = _dot(s.fac, (s.goal - p)[:, None])[:, 0] - s.fac_eps  # [K]
-    gauge = (at[:, None] - _dot(s.fac, tr.effects.T)).max(axis=0, initial=0.0)
-    h = np.maximum(gap + P.action_cost * need, gauge)
-    left = P.d_max - depth - 1
-    keep = inside & ((gap <= 0) | ((left > 0) & (s.max_step > 0) & (ratio <= left)))
+    fac, fac_eps = facets
+    at = _dot(fac, (goal - p)[:, None])[:, 0] - fac_eps  # [K]
+    gauge = (at[:, None] - _dot(fac, tr.effects.T)).max(axis=0, initial=0.0)
+    h = np.maximum(gap + params.action_cost * need, gauge)
+    left = params.d_max - depth - 1
+    keep = inside & ((gap <= 0) | ((left > 0) & (tr.max_step > 0) & (ratio <= left)))
     f = np.where(keep, (g + tr.cost) + h + _TIE * h, np.inf)
     return f, np.where(inside, dist, np.inf)
 
@@ -158,7 +141,7 @@ def _search_numpy(
     """`search` from p0 at distance d0 > epsilon: plain A*, one node at a time. An expansion's
     kept successors enter the open list sorted by (f, row), the heap holding each expansion's
     next one as (f, expansion, index): the order of pushing them all, at a push per pop."""
-    s = scorer(tr, p0, goal, params)
+    facets = search_facets(tr, p0, goal, params)
     per_cell = 1.0 / params.grid
     nodes: list[tuple] = []  # the expanded: position, g, depth, parent expansion, row
     queued: list[tuple[np.ndarray, np.ndarray]] = []  # per expansion: kept rows by (f, row), f
@@ -193,7 +176,7 @@ def _search_numpy(
         closed.setdefault(cell, []).append((d, g, f))
         e = len(nodes)
         nodes.append((p, g, d, src, m))
-        fa, dist = score(s, tr, p, g, d)
+        fa, dist = score(tr, params, goal, facets, p, g, d)
         generated += int(np.isfinite(dist).sum())
         k = int(np.argmin(dist))  # the first of the closest, as the kernel takes it
         if (dist[k], d + 1) < best[:2]:
@@ -215,29 +198,12 @@ def _search_compiled(
     from symjax.planning.compiled import astar_table  # numba: an optional speed-up
 
     fac, fac_eps = search_facets(tr, p0, goal, params)
+    sc = np.array([params.epsilon, params.goal_span, params.action_cost, tr.max_step, _SLACK,
+                   _TIE, params.grid], np.float64)  # fmt: skip
     found, parent, row, g, dist, best, expansions, generated, budget_spent = astar_table(
-        np.ascontiguousarray(tr.effects, np.float64),
-        np.ascontiguousarray(tr.cost, np.float64),
-        p0,
-        goal,
-        params.low,
-        params.high,
-        float(params.epsilon),
-        float(params.goal_span),
-        float(params.action_cost),
-        int(params.d_max),
-        float(tr.max_step),
-        float(params.grid),
-        int(params.max_expansions),
-        _SLACK,
-        _TIE,
-        fac,
-        fac_eps,
-        np.ascontiguousarray(tr.paths, np.float64),
-        np.ascontiguousarray(tr.action, np.int64),
-        np.ascontiguousarray(tr.t, np.int64),
-        params.boxes,
-    )
+        tr.effects, tr.cost, p0, goal, params.low, params.high, sc, params.d_max,
+        params.max_expansions, fac, fac_eps, tr.paths, tr.action, tr.t, params.boxes,
+    )  # fmt: skip
     if found[0] >= 0:
         steps, positions = path(tr, parent, row, p0, int(found[0]), int(found[1]))
         msg = reached(len(steps), float(dist), expansions)

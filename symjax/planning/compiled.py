@@ -2,99 +2,18 @@
 
 from __future__ import annotations
 
+import heapq
+
 import numba as nb
 import numpy as np
+from numba import types
 
-_EMPTY = np.iinfo(np.int64).min  # an unused hash-table bucket
+_CELL = types.UniTuple(types.int64, 3)  # a closed-set grid cell
 _HEAD = 16  # successors of an expansion kept sorted for the open list; the rest only counted
 
 # Helpers are inlined: a call that passes arrays costs an atomic refcount pair, which in the
 # successor loop took most of the time.
 _inline = nb.njit(cache=True, inline="always")
-
-
-@_inline
-def _find(keys: np.ndarray, vals: np.ndarray, k0: int, k1: int, k2: int) -> int:
-    """Bucket holding grid cell (k0, k1, k2) in the open-addressing table (keys [B, 3], vals [B],
-    B a power of two), or the empty bucket where it would go."""
-    mask = keys.shape[0] - 1
-    h = np.uint64(0x9E3779B97F4A7C15)
-    for k in (k0, k1, k2):  # splitmix64 over the three words
-        h = (h ^ np.uint64(k)) * np.uint64(0xBF58476D1CE4E5B9)
-        h ^= h >> np.uint64(31)
-    b = np.int64(h & np.uint64(mask))
-    while vals[b] != _EMPTY:
-        if keys[b, 0] == k0 and keys[b, 1] == k1 and keys[b, 2] == k2:
-            return b
-        b = (b + 1) & mask
-    return b
-
-
-@nb.njit(cache=True)
-def _grown(a: np.ndarray, n: int) -> np.ndarray:
-    """A copy of a with n rows, its rows first."""
-    out = np.empty((n,) + a.shape[1:], a.dtype)
-    out[: a.shape[0]] = a
-    return out
-
-
-@nb.njit(cache=True)
-def _rehashed(keys: np.ndarray, vals: np.ndarray, at_least: int):
-    """The table's entries in a table of at least `at_least` buckets (a power of two)."""
-    buckets = keys.shape[0]
-    while buckets < at_least:
-        buckets *= 2
-    new_keys = np.empty((buckets, 3), np.int64)
-    new_vals = np.full(buckets, _EMPTY, np.int64)
-    for b in range(keys.shape[0]):
-        if vals[b] != _EMPTY:
-            k0, k1, k2 = keys[b, 0], keys[b, 1], keys[b, 2]
-            nb_ = _find(new_keys, new_vals, k0, k1, k2)
-            new_keys[nb_, 0], new_keys[nb_, 1], new_keys[nb_, 2] = k0, k1, k2
-            new_vals[nb_] = vals[b]
-    return new_keys, new_vals
-
-
-@_inline
-def _before(hf: np.ndarray, hb: np.ndarray, a: int, b: int) -> bool:
-    """Heap order: lower f first, then the older batch."""
-    return hf[a] < hf[b] or (hf[a] == hf[b] and hb[a] < hb[b])
-
-
-@_inline
-def _push(hf: np.ndarray, hb: np.ndarray, size: int, f: float, batch: int) -> None:
-    """Binary min-heap of (f [n], batch [n]) arrays holding `size` entries (room for one more):
-    add (f, batch)."""
-    hf[size], hb[size] = f, batch
-    i = size
-    while i > 0:
-        up = (i - 1) >> 1
-        if not _before(hf, hb, i, up):
-            break
-        hf[i], hf[up] = hf[up], hf[i]
-        hb[i], hb[up] = hb[up], hb[i]
-        i = up
-
-
-@_inline
-def _pop(hf: np.ndarray, hb: np.ndarray, size: int) -> int:
-    """The batch of the first of `size` entries; the last entry refills the top (size - 1 left)."""
-    batch = hb[0]
-    size -= 1
-    hf[0], hb[0] = hf[size], hb[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _before(hf, hb, c + 1, c):
-            c += 1
-        if not _before(hf, hb, c, i):
-            break
-        hf[i], hf[c] = hf[c], hf[i]
-        hb[i], hb[c] = hb[c], hb[i]
-        i = c
-    return batch
 
 
 @_inline
@@ -148,7 +67,7 @@ def _successor_f(
     returns how many lie inside the bounds and clear of the obstacles. Vectorised by LLVM (a min
     reduction in the loop would stop that); the same arithmetic every time it runs for a node.
     okm [M] holds True without obstacles; with them it is computed here for this node. sc holds
-    (epsilon, goal span, action cost, longest move, slack, tie): numba inlines at most 30
+    (epsilon, goal span, action cost, longest move, slack, tie, ...): numba inlines at most 30
     arguments."""
     eps, span, action_cost, max_step, slack, tie = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
     M = fa.shape[0]
@@ -206,85 +125,55 @@ def _head(fa, r2, hf_, hi_, last_f: float, last_m: int):
 
 @nb.njit(cache=True)
 def astar_table(
-    eff: np.ndarray,
-    cost: np.ndarray,
-    p0: np.ndarray,
-    goal: np.ndarray,
-    low: np.ndarray,
-    high: np.ndarray,
-    eps: float,
-    span: float,
-    action_cost: float,
-    d_max: int,
-    max_step: float,
-    grid: float,
-    max_expansions: int,
-    slack: float,
-    tie: float,
-    fac: np.ndarray,
-    fac_eps: np.ndarray,
-    paths: np.ndarray,
-    row_a: np.ndarray,
-    row_t: np.ndarray,
-    boxes: np.ndarray,
-):
-    """A* from p0 [3] to goal [3] over successors p + eff[m] (cost[m]), as `astar.search`
-    documents it: heuristic (the distance bound, and the gauge of facets fac [K, 3] with
-    fac_eps [K] = epsilon |fac_k|, `domain.search_facets`), pruning to the steps left, goal test
-    when popped, closed set of (cell, depth, g, f) checked when popped; expanded one node at a
-    time.
+    eff, cost, p0, goal, low, high, sc, d_max, max_expansions, fac, fac_eps, paths, row_a,
+    row_t, boxes,
+):  # fmt: skip
+    """A* from p0 [3] to goal [3] over successors p + eff[m] (cost[m]), node for node the plain
+    search of `astar._search_numpy`: the same heuristic (the distance bound, and the gauge of
+    facets fac [K, 3] with fac_eps [K], `domain.search_facets`), pruning to the steps left, goal
+    test when popped, order (f, then the parent's expansion, then the row), closed set and
+    budget. sc: (epsilon, goal span, action cost, longest move, slack, tie, grid).
 
     Successors are not made into nodes when generated (partial expansion): an expansion keeps
     only the _HEAD successors of lowest (f, row), sorted, and counts the others; the open list
-    holds one entry per expansion, its next successor. When an expansion's head is used up and
-    it has successors left, their f are computed again (the same arithmetic, `_successor_f`) and
-    the next _HEAD after the last one taken form its head. A successor's position, g and distance
-    are recomputed, with the same arithmetic, when it is popped. Most successors are never
-    popped, so they cost a few vectorised flops and one comparison each, and the closed set
-    holds only expanded nodes (<= max_expansions). Arrays start small and double as needed.
+    holds one entry (f, expansion) per expansion, its next successor. When an expansion's head is
+    used up and it has successors left, their f are computed again (the same arithmetic,
+    `_successor_f`) and the next _HEAD after the last one taken form its head. A successor's
+    position, g and distance are recomputed, with the same arithmetic, when it is popped. Most
+    successors are never popped, so they cost a few vectorised flops and one comparison each.
+    Arrays are sized for the budget (about 300 bytes per expansion, at d_max = 4).
 
     Returns (goal successor as (expanded parent, row), or (-1, -1); the expanded nodes' parent
     [n] and row [n]; the goal's g and distance; (closest distance, its depth, parent, row);
     expansions; generated; budget spent). Node 0 is the start."""
-    M = eff.shape[0]
-    per_cell = 1.0 / grid  # multiplications: the cells are this kernel's own
-    sc = np.array([eps, span, action_cost, max_step, slack, tie])
+    M, K = eff.shape[0], fac.shape[0]
+    eps, span, per_cell = sc[0], sc[1], 1.0 / sc[6]
     ex, ey, ez = eff[:, 0].copy(), eff[:, 1].copy(), eff[:, 2].copy()
     r2, fa, hg = np.empty(M), np.empty(M), np.zeros(M)
     okm, first = np.ones(M, np.bool_), np.empty(paths.shape[0], np.int64)  # obstacle test
-    K = fac.shape[0]
     ae = np.empty((K, M))  # fac_k · e_m, as astar._dot computes it
     for k in range(K):
         for m in range(M):
             ae[k, m] = fac[k, 0] * ex[m] + fac[k, 1] * ey[m] + fac[k, 2] * ez[m]
-    n_max = min(max_expansions + 1, 256)  # expanded nodes there is room for; doubles as needed
-    pos = np.empty((n_max, 3))  # expanded nodes
-    g = np.empty(n_max)
-    depth = np.empty(n_max, np.int64)
-    parent = np.empty(n_max, np.int64)
-    row = np.empty(n_max, np.int64)
-    # the open successors of expanded node e: the _HEAD of lowest (f, row), ascending, in
-    # head_f[e] and head_j[e] (their rows), head_n[e] of them, the next at head_at[e]; rest[e]
-    # kept successors not yet in a head
-    head_f, head_j = np.empty((n_max, _HEAD)), np.empty((n_max, _HEAD), np.int64)
-    head_n, head_at = np.empty(n_max, np.int64), np.empty(n_max, np.int64)
-    rest = np.empty(n_max, np.int64)
-    hf, hb = np.empty(n_max), np.empty(n_max, np.int64)  # open list: one entry per expansion
-    buckets = 2 * n_max  # load factor <= 1/2 (n_max is a power of two or the whole budget)
-    while buckets & (buckets - 1):
-        buckets += buckets & -buckets
-    keys = np.empty((buckets, 3), np.int64)
-    vals = np.full(buckets, _EMPTY, np.int64)  # bucket -> row of closed
+    n = max(1, max_expansions)
+    pos, g = np.empty((n, 3)), np.empty(n)  # expanded nodes
+    depth, parent, row = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+    # the open successors of expansion e: the _HEAD of lowest (f, row), ascending, in head_f[e]
+    # and head_j[e] (their rows), head_n[e] of them, the next at head_at[e]; rest[e] kept
+    # successors not yet in a head
+    head_f, head_j = np.empty((n, _HEAD)), np.empty((n, _HEAD), np.int64)
+    head_n, head_at, rest = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+    heap = [(0.0, 0)]  # the open list, (f, expansion); seeded for numba's type inference
+    heap.pop()
+    cells = nb.typed.Dict.empty(_CELL, types.int64)  # grid cell -> its row of closed
     # per cell, prefix-mins over depth of the g and of the f its expansions had
-    closed, closed_f = np.empty((n_max, d_max + 1)), np.empty((n_max, d_max + 1))
-    n_cells = 0
+    closed, closed_f = np.empty((n, d_max + 1)), np.empty((n, d_max + 1))
 
     z0 = max(0.0, abs(p0[2] - goal[2]) - span)
     d0 = np.sqrt((p0[0] - goal[0]) ** 2 + (p0[1] - goal[1]) ** 2 + z0 * z0)
     best_dist, best_depth, best_parent, best_row = d0, 0, -1, -1
     expansions, generated = 0, 0
     found_parent, found_row, found_g, found_dist = -1, -1, 0.0, 0.0
-    size = 0
     # A* pops the start first: expanded unless d_max = 0 or the budget is nil
     # (its f: -inf; g = 0 already closes its cell at every depth)
     i, px, py, pz, gi, fi, d, m_in = -1, p0[0], p0[1], p0[2], 0.0, -np.inf, 0, -1
@@ -293,24 +182,13 @@ def astar_table(
 
     while expand:
         # expand (px, py, pz) at depth d, cost gi, f fi, reached from expanded node i by row m_in
-        if expansions == n_max:  # grow, rarely, outside the loops
-            n_max *= 2
-            pos, g, depth = _grown(pos, n_max), _grown(g, n_max), _grown(depth, n_max)
-            parent, row = _grown(parent, n_max), _grown(row, n_max)
-            head_f, head_j = _grown(head_f, n_max), _grown(head_j, n_max)
-            head_n, head_at = _grown(head_n, n_max), _grown(head_at, n_max)
-            rest, hf, hb = _grown(rest, n_max), _grown(hf, n_max), _grown(hb, n_max)
-            closed, closed_f = _grown(closed, n_max), _grown(closed_f, n_max)
-            keys, vals = _rehashed(keys, vals, 2 * n_max)
-        k0, k1 = np.int64(np.rint(px * per_cell)), np.int64(np.rint(py * per_cell))
-        k2 = np.int64(np.rint(pz * per_cell))
-        b = _find(keys, vals, k0, k1, k2)
-        if vals[b] == _EMPTY:
-            keys[b, 0], keys[b, 1], keys[b, 2], vals[b] = k0, k1, k2, n_cells
-            for k in range(d_max + 1):
-                closed[n_cells, k], closed_f[n_cells, k] = np.inf, np.inf
-            n_cells += 1
-        c = vals[b]
+        key = (np.int64(np.rint(px * per_cell)), np.int64(np.rint(py * per_cell)),
+               np.int64(np.rint(pz * per_cell)))  # fmt: skip
+        if key not in cells:
+            c = len(cells)
+            cells[key] = c
+            closed[c], closed_f[c] = np.inf, np.inf
+        c = cells[key]
         for k in range(d, d_max + 1):
             closed[c, k], closed_f[c, k] = min(closed[c, k], gi), min(closed_f[c, k], fi)
         e = expansions
@@ -322,8 +200,7 @@ def astar_table(
             fac_eps, ae, paths, row_a, row_t, boxes, sc, d_max,
         )  # fmt: skip
         # the _HEAD successors of lowest (f, row) into the expansion's head, and the closest
-        hfe = head_f[e]
-        k, kept, q_min = _head(fa, r2, hfe, head_j[e], -np.inf, -1)
+        k, kept, q_min = _head(fa, r2, head_f[e], head_j[e], -np.inf, -1)
         dm = np.sqrt(q_min)
         if dm < best_dist or (dm == best_dist and d + 1 < best_depth):  # the closest end: the
             for m in range(M):  # first successor at that distance, as np.argmin takes it
@@ -332,29 +209,25 @@ def astar_table(
                     break
         if kept > 0:
             head_n[e], head_at[e], rest[e] = k, 0, kept - k
-            _push(hf, hb, size, hfe[0], e)
-            size += 1
+            heapq.heappush(heap, (head_f[e, 0], e))
         # pop the open successor of lowest f: the first minimum of the first row on the heap
         expand = False
-        while size > 0:
-            e = _pop(hf, hb, size)
-            size -= 1
+        while len(heap) > 0:
+            e = heapq.heappop(heap)[1]
             t = head_at[e]
             m, fm = head_j[e, t], head_f[e, t]
             head_at[e] = t + 1
             x, y, z = pos[e, 0] + ex[m], pos[e, 1] + ey[m], pos[e, 2] + ez[m]
             if t + 1 == head_n[e] and rest[e] > 0:  # the head is used up: the next _HEAD
-                last_f, last_m = head_f[e, t], m
                 _successor_f(
                     fa, r2, hg, okm, first, pos[e, 0], pos[e, 1], pos[e, 2], g[e], depth[e], ex,
                     ey, ez, cost, low, high, goal, fac, fac_eps, ae, paths, row_a, row_t, boxes,
                     sc, d_max,
                 )  # fmt: skip
-                k = _head(fa, r2, head_f[e], head_j[e], last_f, last_m)[0]
+                k = _head(fa, r2, head_f[e], head_j[e], fm, m)[0]
                 head_n[e], head_at[e], rest[e] = k, 0, rest[e] - k
             if head_at[e] < head_n[e]:  # the expansion's next successor takes its place
-                _push(hf, hb, size, head_f[e, head_at[e]], e)
-                size += 1
+                heapq.heappush(heap, (head_f[e, head_at[e]], e))
             dx, dy, dz = x - goal[0], y - goal[1], max(0.0, abs(z - goal[2]) - span)
             dm = np.sqrt(dx * dx + dy * dy + dz * dz)
             gm, dd = g[e] + cost[m], depth[e] + 1
@@ -363,9 +236,10 @@ def astar_table(
                 break
             if dd >= d_max:
                 continue
-            k0, k1 = np.int64(np.rint(x * per_cell)), np.int64(np.rint(y * per_cell))
-            b = _find(keys, vals, k0, k1, np.int64(np.rint(z * per_cell)))
-            if vals[b] != _EMPTY and (closed[vals[b], dd] <= gm or closed_f[vals[b], dd] <= fm):
+            key = (np.int64(np.rint(x * per_cell)), np.int64(np.rint(y * per_cell)),
+                   np.int64(np.rint(z * per_cell)))  # fmt: skip
+            c = cells[key] if key in cells else -1
+            if c >= 0 and (closed[c, dd] <= gm or closed_f[c, dd] <= fm):
                 continue
             if expansions >= max_expansions:
                 budget_spent = True

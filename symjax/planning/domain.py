@@ -13,14 +13,10 @@ from scipy.spatial import ConvexHull, QhullError
 
 @dataclasses.dataclass(frozen=True)
 class PlanParams:
-    """A* settings: `symjax.config.PlanConfig`'s (`from_config`, no defaults of their own) and
-    the planner-only ones below.
-
-    Bounds are the box the object may be planned into (m, world frame); `grid` is the closed-set
-    cell (m); `min_t` the shortest partial execution (control points, 1-based); `gauge_facets`
-    how many facets of the library's gauge the heuristic uses per search (`search_facets`;
-    0: the distance bound alone).
-    """
+    """A* settings: `symjax.config.PlanConfig`'s (`from_config`; no defaults of their own) and
+    the planner-only ones below. Bounds: the box the object may be planned into (m, world
+    frame); `gauge_facets`: how many facets of the library's gauge the heuristic uses per search
+    (`search_facets`; 0: the distance bound alone)."""
 
     d_max: int
     epsilon: float
@@ -39,6 +35,7 @@ class PlanParams:
     obstacles: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
     def __post_init__(self):
+        box_ok = all(len(b) == 6 and all(b[k] < b[k + 3] for k in range(3)) for b in self.obstacles)
         checks = {
             "d_max >= 0": self.d_max >= 0,
             "epsilon >= 0": self.epsilon >= 0,
@@ -48,14 +45,10 @@ class PlanParams:
             "min_t >= 1": self.min_t >= 1,
             "gauge_facets >= 0": self.gauge_facets >= 0,
             "goal_span >= 0": self.goal_span >= 0,
+            "an obstacle is (x0, y0, z0, x1, y1, z1) with x0 < x1, y0 < y1, z0 < z1": box_ok,
         }
         for name in ("bounds_x", "bounds_y", "bounds_z"):
-            lo, hi = getattr(self, name)
-            checks[f"{name} low < high"] = lo < hi
-        for box in self.obstacles:
-            checks["an obstacle is (x0, y0, z0, x1, y1, z1) with x0 < x1, y0 < y1, z0 < z1"] = len(
-                box
-            ) == 6 and all(box[k] < box[k + 3] for k in range(3))
+            checks[f"{name} low < high"] = getattr(self, name)[0] < getattr(self, name)[1]
         bad = [rule for rule, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"PlanParams breaks: {', '.join(bad)} (got {self})")
@@ -114,8 +107,7 @@ class Transitions:
 
     @functools.cached_property
     def facets(self) -> np.ndarray:
-        """The facets [F, 3] of the moves' gauge (`gauge_facets`), made on first use: a search
-        needs them once, the decoder-in-the-loop planner's per-node successors never."""
+        """The facets [F, 3] of the moves' gauge (`gauge_facets`), made on first use."""
         a = gauge_facets(self.effects, self.cost)
         a.flags.writeable = False
         return a
@@ -124,11 +116,6 @@ class Transitions:
     def max_step(self) -> float:
         """Longest single move (m): bounds how far the object can get in k steps."""
         return float(np.linalg.norm(self.effects, axis=1).max())
-
-    @functools.cached_property
-    def facet_norms(self) -> np.ndarray:
-        """|a| [F] of the facets."""
-        return np.sqrt((self.facets * self.facets).sum(axis=1))
 
 
 def goal_distance(diff: np.ndarray, span: float) -> np.ndarray:
@@ -166,7 +153,7 @@ def in_bounds(points: np.ndarray, params: PlanParams) -> np.ndarray:
 
 def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
     """Flatten the allowed actions of library [A, T, 3] and their partial executions t >= min_t,
-    one row per half-grid cell of effect (the cheapest: `_cheapest_per_effect_cell`). The result
+    one row per half-grid cell of effect (the cheapest). The result
     is cached (a run plans many times with the same few (object symbol, support) pairs): keyed
     by where the library's memory lies, its mask and the parameters, and used only when the
     library still holds the values it was made from."""
@@ -190,7 +177,22 @@ def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
         raise ValueError("no allowed action: the support mask excludes every action symbol")
     if params.min_t > T:
         raise ValueError(f"min_t = {params.min_t} exceeds the library's T = {T} control points")
-    tr = _transitions(lib, mask, params)
+    actions = np.flatnonzero(mask)
+    ts = np.arange(params.min_t, T + 1)
+    effects = lib[actions][:, params.min_t - 1 :, :].reshape(-1, 3)
+    cost = np.linalg.norm(effects, axis=1) + params.action_cost
+    # one row per cell round(e / (grid / 2)), the cheapest (ties: the first): two merged moves
+    # end within half a closed-set cell of each other per axis, so the search loses nothing it
+    # could tell apart (partial executions a few mm apart, actions with the same effect)
+    keep = np.sort(
+        cheapest_per_cell(np.round(effects / (params.grid / 2)).astype(np.int64).T, cost)
+    )
+    a, t = np.repeat(actions, len(ts)), np.tile(ts, len(actions))
+    arrays = [np.ascontiguousarray(x[keep]) for x in (effects, cost, a, t)]
+    arrays.append(np.array(lib, np.float64))  # a copy: the caller keeps its array writeable
+    for x in arrays:
+        x.flags.writeable = False  # cached and shared
+    tr = Transitions(*arrays)
     if where is not None:
         if len(_TRANSITIONS) >= _CACHED:
             del _TRANSITIONS[next(iter(_TRANSITIONS))]  # the oldest
@@ -202,39 +204,16 @@ _CACHED = 64  # transitions kept: every (object symbol, support mask) a run plan
 _TRANSITIONS: dict = {}  # key -> (the library's values, its Transitions)
 
 
-def _transitions(lib: np.ndarray, mask: np.ndarray, params: PlanParams) -> Transitions:
-    """`transitions` of a checked library [A, T, 3] and mask [A], its arrays read-only (they are
-    cached and shared)."""
-    actions = np.flatnonzero(mask)
-    ts = np.arange(params.min_t, lib.shape[1] + 1)
-    effects = lib[actions][:, params.min_t - 1 :, :].reshape(-1, 3)
-    cost = np.linalg.norm(effects, axis=1) + params.action_cost
-    keep = _cheapest_per_effect_cell(effects, cost, params.grid / 2)
-    a, t = np.repeat(actions, len(ts)), np.tile(ts, len(actions))
-    arrays = [np.ascontiguousarray(x[keep]) for x in (effects, cost, a, t)]
-    arrays.append(np.array(lib, np.float64))  # a copy: the caller keeps its array writeable
-    for x in arrays:
-        x.flags.writeable = False
-    return Transitions(*arrays)
-
-
-def first_hits(paths: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """For objects at points [n, 3] moved along paths [A, T, 3]: the first control-point index at
-    which each action's path enters one of boxes [b, 6], T where none does. -> [n, A] int."""
-    A, T, _ = paths.shape
-    pts = points[:, None, None, :] + paths[None]  # [n, A, T, 3]
+def blocked(tr: Transitions, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Which transitions [n, M] would carry an object at points [n, 3] through one of boxes
+    [b, 6]: row m's path is paths[action[m], :t[m]], blocked from the first point in a box."""
+    A, T, _ = tr.paths.shape
+    pts = points[:, None, None, :] + tr.paths[None]  # [n, A, T, 3]
     hit = np.zeros(pts.shape[:3], bool)
     for box in boxes:
         hit |= np.all((pts >= box[:3]) & (pts <= box[3:]), axis=-1)
-    return np.where(hit.any(axis=2), hit.argmax(axis=2), T)
-
-
-def blocked(tr: Transitions, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Which transitions [n, M] would carry an object at points [n, 3] through one of boxes
-    [b, 6]: row m's path is paths[action[m], :t[m]]."""
-    if len(boxes) == 0:
-        return np.zeros((len(points), len(tr.cost)), bool)
-    return tr.t[None, :] > first_hits(tr.paths, points, boxes)[:, tr.action]
+    first = np.where(hit.any(axis=2), hit.argmax(axis=2), T)  # [n, A]
+    return tr.t[None, :] > first[:, tr.action]
 
 
 def gauge_facets(effects: np.ndarray, cost: np.ndarray) -> np.ndarray:
@@ -283,7 +262,8 @@ def search_facets(
     if len(a) == 0 or params.gauge_facets == 0:
         return np.zeros((0, 3)), np.zeros(0)
     # the goal region's cheapest point along a: the ball's epsilon and the segment's span
-    a_eps = params.epsilon * tr.facet_norms + params.goal_span * np.abs(a[:, 2])
+    norms = np.sqrt((a * a).sum(axis=1))
+    a_eps = params.epsilon * norms + params.goal_span * np.abs(a[:, 2])
     if len(a) <= params.gauge_facets:
         return a, a_eps
     d = goal - p0
@@ -292,30 +272,12 @@ def search_facets(
     return np.ascontiguousarray(a[top]), a_eps[top]
 
 
-def _cheapest_per_effect_cell(effects: np.ndarray, cost: np.ndarray, cell: float) -> np.ndarray:
-    """Rows [k] (ascending) keeping the cheapest of the effects [M, 3] that share a cell
-    round(e / cell) (ties: the first row). With cell = grid / 2 two merged moves end within half a
-    closed-set cell of each other per axis, so the search loses nothing it could tell apart:
-    partial executions a few mm apart and actions with the same effect become one successor."""
-    cells = np.round(effects / cell).astype(np.int64)
-    cells -= cells.min(axis=0)
-    span = cells.max(axis=0) + 1
-    if float(np.prod(span.astype(np.float64))) < 2.0**62:  # one int64 key per row: a faster sort
-        return np.sort(cheapest_per_cell(cells @ np.array([span[1] * span[2], span[2], 1]), cost))
-    return np.sort(cheapest_per_cell(cells.T, cost))
-
-
 def cheapest_per_cell(cells: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Indices keeping the lowest-g point of each cell (ties: the first): cells as one key per
-    point [n] (the search's packed cells) or k integer keys per point [k, n], g [n]."""
-    if cells.ndim == 1:
-        order = np.lexsort((g, cells))
-        same = cells[order[1:]] == cells[order[:-1]]
-    else:
-        order = np.lexsort((g, *cells[::-1]))
-        same = np.all(cells[:, order[1:]] == cells[:, order[:-1]], axis=0)
+    """Indices keeping the lowest-g point of each cell (ties: the first): cells [k, n] (k
+    integer keys per point), g [n]."""
+    order = np.lexsort((g, *cells[::-1]))
     first = np.ones(len(order), bool)
-    first[1:] = ~same
+    first[1:] = np.any(cells[:, order[1:]] != cells[:, order[:-1]], axis=0)
     return order[first]
 
 
@@ -349,10 +311,8 @@ def not_reached(distance: float, reason: str) -> str:
 
 def reached(steps: int, distance: float, expansions: int) -> str:
     """The message of a plan that reaches the goal."""
-    s = "" if steps == 1 else "s"
-    return (
-        f"reached in {steps} step{s}, {_length(distance)} from the goal ({expansions} expansions)"
-    )
+    n = f"{steps} step" + ("" if steps == 1 else "s")
+    return f"reached in {n}, {_length(distance)} from the goal ({expansions} expansions)"
 
 
 def _length(x: float) -> str:
