@@ -117,7 +117,7 @@ def task_params(cfg: Config, tests: Tests, half_extent: np.ndarray, rest_z: floa
     if tests.task != 2:
         return [base] * len(tests.start)
     return [
-        dataclasses.replace(base, goal_span=drop_span(2), obstacles=boxes)
+        PlanParams.from_config(cfg.plan, goal_span=drop_span(2), obstacles=boxes)
         for boxes in target_obstacles(tests, half_extent, rest_z)
     ]
 

@@ -32,7 +32,7 @@ _TIE = 1e-12  # f = g + h + _TIE * h: among equal f the node nearer the goal fir
 
 ENGINES = ("auto", "numpy", "numba")
 """"numpy" runs the plain search below, "numba" the kernel of `symjax.planning.compiled` (the
-same plans, node for node, about ten times faster; tests compare the two), "auto" the kernel
+same plans, node for node, about 20 times faster; tests compare the two), "auto" the kernel
 where numba is importable."""
 
 
