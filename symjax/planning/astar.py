@@ -65,7 +65,7 @@ def plan(
     goal region is the plan (f never decreases, so it is optimal). Nodes at depth d_max are
     goal-tested, never expanded.
 
-    Closed set: grid cell rint(p / grid) -> the (depth, g, f) of its expansions. A popped node
+    Closed set: grid cell rint(p * (1 / grid)) -> the (depth, g, f) of its expansions. A popped node
     is skipped when its cell was expanded at a depth <= its own with no larger g or no larger f:
     were the cell's points one position, that expansion would dominate it. The depth matters
     under d_max: a cell reached first cheaply but deep is expanded again when reached shallower.
