@@ -82,9 +82,9 @@ def time_planners(
 ) -> dict:
     """Library A* (`execute.safe_plan`, as execution plans: the compiled search) on every case,
     and the numpy search on the same cases (the engines' agreement); the decoder-in-the-loop A*
-    (`bench.naive_planner`, `decoder` a DecoderEffects, on the numpy search, the only one that can
-    call a model) on `naive_tests` cases spread over them, against both library engines on the
-    same cases."""
+    (`bench.naive_planner`, `decoder` a DecoderEffects: the plain search's loop with the decoder
+    called at every expanded node) on `naive_tests` cases spread over them, against both library
+    engines on the same cases."""
     from symjax.act.execute import safe_plan
     from symjax.bench.naive_planner import naive_plan
     from symjax.planning.astar import PlanParams, resolve_engine
