@@ -15,14 +15,18 @@ from __future__ import annotations
 import dataclasses
 import zlib
 
+import jax.numpy as jnp
 import numpy as np
 
 from symjax.config import Config
+from symjax.models.bottleneck import bits_to_int, int_to_bits
 from symjax.sim.backends import make_engine
 from symjax.sim.explore import explore, row_seeds
 from symjax.sim.objects import resolve_object
 from symjax.sim.primitives import PRIMITIVES
+from symjax.sim.recorder import effects, readings
 from symjax.sim.scene import build_scene
+from symjax.train.inference import Trained, symbol_of_logits, visual_logits
 
 DEMO_SEED_OFFSET = 7  # demonstrations never reuse a training row's seed (base seed + 7)
 
@@ -80,12 +84,8 @@ def modality_mse(diff: np.ndarray) -> np.ndarray:
     return np.mean([(diff[..., m] ** 2).mean(axis=(1, 2, 3)) for m in MODALITIES], axis=0)
 
 
-def effect_match(trained, demos: dict, candidates, seed_index: int = 0) -> Match:
+def effect_match(trained: Trained, demos: dict, candidates, seed_index: int = 0) -> Match:
     """Assign the candidate z_o whose decoded effects best match the demonstrations' effects."""
-    import jax.numpy as jnp
-
-    from symjax.models.bottleneck import bits_to_int, int_to_bits
-
     candidates = np.asarray(sorted(int(c) for c in candidates))
     if not len(candidates):
         raise ValueError("effect matching needs at least one candidate object symbol")
@@ -104,27 +104,6 @@ def effect_match(trained, demos: dict, candidates, seed_index: int = 0) -> Match
     pos = pred[..., :3] * norm.effect_std[:3] + norm.effect_mean[:3]
     pos_cm = 100 * np.abs(pos - demos["effects"][None, ..., :3]).sum(-1).mean(axis=(1, 2))
     return Match(candidates, mse, pos_cm, np.asarray(bits_to_int(za_bits)))
-
-
-def _home_depth(cfg: Config, obj: str) -> np.ndarray:
-    from symjax.sim.depth import depth_images
-
-    scene = build_scene(obj)
-    return depth_images(
-        scene,
-        scene.home_qpos([0.65, 0.0])[None],
-        cfg.sim.camera_height,
-        cfg.sim.depth_size,
-        cfg.sim.camera_fovy,
-    )[0]
-
-
-def visual_logits(trained, cfg: Config, objs, seed_index: int = 0) -> np.ndarray:
-    """Object-encoder logits [len(objs), s_o] of each object's depth image at the table centre."""
-    import jax.numpy as jnp
-
-    imgs = np.stack([_home_depth(cfg, o) for o in objs])
-    return np.asarray(trained.model(seed_index).object_encoder(jnp.asarray(imgs)))
 
 
 def nearest_with_symbol(symbol: int, seen: dict[str, int], distance: dict[str, float]) -> str:
@@ -151,8 +130,6 @@ def categorise(
         scene = build_scene(name)
         engine = make_engine(scene, cfg.sim.n_sub, backend)
         try:
-            from symjax.sim.recorder import effects, readings
-
             qpos = np.stack([scene.home_qpos(p[:2]) for p in demos["init_pos"]])
             rec = readings(
                 scene, engine.run(qpos, demos["actions"]).sensordata, cfg.sim.contact_threshold
@@ -163,9 +140,7 @@ def categorise(
         replay[name] = float(modality_mse(diff[None])[0])
     names = list(seen)
     logits = visual_logits(trained, cfg, [obj, *names])
-    from symjax.models.bottleneck import binarize, bits_to_int
-
-    visual = int(np.asarray(bits_to_int(binarize(logits[:1])))[0])
+    visual = int(symbol_of_logits(logits[0]))
     vis_dist = {o: float(np.linalg.norm(logits[0] - logits[1 + k])) for k, o in enumerate(names)}
     return {
         "effect_symbol": match.symbol,

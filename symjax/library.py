@@ -6,8 +6,15 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # JAX is imported where the network is called: the library loads without it
+    import jax
+
+    from symjax.models.effect_net import EffectNet
+    from symjax.train.inference import Trained
 
 FORMAT_VERSION = 1
 
@@ -16,7 +23,7 @@ class LibraryError(ValueError):
     """A library file that is missing, corrupt or inconsistent; the message says which."""
 
 
-def decode_all(model, s_o: int, s_a: int):
+def decode_all(model: EffectNet, s_o: int, s_a: int) -> jax.Array:
     """Standardised effects [2^s_o, 2^s_a, T, 7] for every (z_o, z_a): one batched decoder call."""
     import jax.numpy as jnp
 
@@ -95,15 +102,9 @@ class EffectLibrary:
         return cls(E, support, int(meta["threshold"]))
 
 
-def build_library(trained, ds, threshold: int, seed_index: int = 0) -> EffectLibrary:
-    """The library of one trained seed, with support from the symbols of its training rows."""
-    from symjax.train.evaluate import symbols
-
-    zo, za = symbols(trained, ds, trained.splits.train, seed_index)
-    return library_from_symbols(trained, zo, za, threshold, seed_index)
-
-
-def library_from_symbols(trained, z_o, z_a, threshold: int, seed_index: int = 0) -> EffectLibrary:
+def library_from_symbols(
+    trained: Trained, z_o: np.ndarray, z_a: np.ndarray, threshold: int, seed_index: int = 0
+) -> EffectLibrary:
     """The decoder over all symbol pairs (once, then to the host), support from the training
     symbols z_o [N], z_a [N] (ints) already computed by the caller."""
     import jax

@@ -15,9 +15,8 @@ def random_agent(cfg, out):
     from symjax.library import EffectLibrary
     from symjax.models.cnmp import CNMP
     from symjax.sim.scene import HOME_CTRL
-    from symjax.train.cnmp_loop import Controller, TrajNorm
     from symjax.train.data import Norm
-    from symjax.train.loop import Trained, build_model
+    from symjax.train.inference import Controller, Trained, TrajNorm, build_model
 
     m = cfg.model
     rng = np.random.default_rng(0)

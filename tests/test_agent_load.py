@@ -20,9 +20,8 @@ def _eager_load(path):
     from symjax.library import EffectLibrary
     from symjax.models.cnmp import CNMP
     from symjax.train.ckpt import load_arrays
-    from symjax.train.cnmp_loop import Controller, TrajNorm
     from symjax.train.data import Norm
-    from symjax.train.loop import Trained, build_model
+    from symjax.train.inference import Controller, Trained, TrajNorm, build_model
 
     meta = json.loads((path / "agent.json").read_text())
     made = from_dict(meta["config"])
@@ -102,7 +101,7 @@ def test_fast_load_acts_as_eager_load(saved, tmp_path):
     import jax
 
     from symjax.act.agent import STATE_FILES, load_agent
-    from symjax.train.step import make_predict_fn
+    from symjax.train.inference import make_predict_fn
 
     cfg, path = saved
     old = tmp_path / "old_folder"  # a folder saved before the non-Param state was stored

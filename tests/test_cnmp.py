@@ -10,16 +10,12 @@ import optax
 import pytest
 from flax import nnx
 
-from symjax.models.cnmp import (
-    CNMP,
-    gammas_from_symbols,
-    gaussian_nll,
-    generate,
-    make_step_fn,
-    sample_batch,
-)
-from symjax.train.cnmp_loop import TrajNorm, train_cnmp, trajectory_error_rad
-from symjax.train.loop import TrainingError
+from symjax.models.cnmp import CNMP, gammas_from_symbols, generate
+from symjax.train.cnmp_loop import train_cnmp, trajectory_error_rad
+from symjax.train.cnmp_step import make_step_fn, sample_batch
+from symjax.train.inference import TrajNorm
+from symjax.train.losses import gaussian_nll
+from symjax.train.shell import TrainingError
 
 G = 5 + 3 + 3  # debug / paper s_a = 5, s_o = 3, p_0
 

@@ -40,7 +40,8 @@ def test_library_from_a_trained_debug_model(tmp_path, debug_cfg):
 
     from symjax.data.collect import collect
     from symjax.data.dataset import load_dataset
-    from symjax.library import build_library
+    from symjax.library import library_from_symbols
+    from symjax.train.evaluate import symbols
     from symjax.train.loop import train_variant
 
     cfg = dataclasses.replace(
@@ -49,12 +50,10 @@ def test_library_from_a_trained_debug_model(tmp_path, debug_cfg):
     collect(cfg, tmp_path / "ds", progress=False)
     ds = load_dataset(tmp_path / "ds")
     tr = train_variant(cfg, ds, "ours", tmp_path / "tr", seeds=(0,), progress=False)
-    lib = build_library(tr, ds, threshold=1)
+    lib = library_from_symbols(tr, *symbols(tr, ds, tr.splits.train), threshold=1)
     assert lib.E.shape == (2**cfg.model.s_o, 2**cfg.model.s_a, cfg.sim.T, 3)
     assert lib.support.sum() == len(tr.splits.train)
     # the library holds what the decoder predicts for a training row's symbols
-    from symjax.train.evaluate import symbols
-
     zo, za = symbols(tr, ds, tr.splits.train[:1])
     pred, _, _ = tr.predict(
         ds.arrays["depth"][tr.splits.train[:1]], ds.arrays["actions"][tr.splits.train[:1]]

@@ -9,11 +9,23 @@ import json
 import os
 from pathlib import Path
 
+import jax
+import jax.core
+import jax.numpy as jnp
 import numpy as np
+from flax import nnx
+from jax.extend.core import Var
 
-from symjax.config import Config, differences
-from symjax.data.dataset import Dataset
+from symjax.config import Config, differences, from_dict
+from symjax.data.dataset import Dataset, load_dataset
 from symjax.library import EffectLibrary, library_from_symbols
+from symjax.models.bottleneck import int_to_bits
+from symjax.models.cnmp import CNMP, gammas_from_symbols
+from symjax.sim.primitives import PRIMITIVES
+from symjax.train.ckpt import CheckpointError, load_arrays, save_arrays
+from symjax.train.data import Norm
+from symjax.train.evaluate import symbols
+from symjax.train.inference import Controller, Trained, TrajNorm, build_model
 
 AGENT_FORMAT = 1
 # the effect network's and the CNMP's non-Param state; an agent saved without them (older folders)
@@ -27,9 +39,9 @@ class AgentError(ValueError):
 
 @dataclasses.dataclass
 class Agent:
-    trained: object  # symjax.train.loop.Trained (one seed when loaded)
+    trained: Trained  # one seed when loaded
     library: EffectLibrary
-    controller: object  # symjax.train.cnmp_loop.Controller
+    controller: Controller
     seed_index: int = 0
     # the seen objects the network was trained on and the object symbol each has (majority over
     # its training rows): few-shot categorisation names the nearest seen object by them
@@ -41,16 +53,17 @@ class Agent:
 
 
 def build_agent(
-    cfg: Config, ds: Dataset, trained, out: str | Path, seed_index: int = 0, progress: bool = True
+    cfg: Config,
+    ds: Dataset,
+    trained: Trained,
+    out: str | Path,
+    seed_index: int = 0,
+    progress: bool = True,
 ) -> Agent:
     """Library of seed `seed_index` (saved to out/library.npz) and a CNMP trained on the training
     rows with gamma = [z_a, z_o, p_0] from that seed's hard symbols (out/cnmp, resumable)."""
-    import jax.numpy as jnp
-
-    from symjax.models.bottleneck import int_to_bits
-    from symjax.models.cnmp import gammas_from_symbols
+    # the training loops are imported only where an agent is trained: loading one never needs them
     from symjax.train.cnmp_loop import train_cnmp
-    from symjax.train.evaluate import symbols
 
     out = Path(out)
     rows = trained.splits.train
@@ -81,10 +94,6 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     normalisation statistics), library.npz, effect_net.npz (the one seed's network parameters) and
     cnmp.npz (the controller's), and the networks' non-trained state (fixed encodings) in
     effect_state.npz / cnmp_state.npz, all without pickle. -> the folder."""
-    import jax
-
-    from symjax.train.ckpt import save_arrays
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tr, ctl = agent.trained, agent.controller
@@ -137,8 +146,6 @@ def read_agent_meta(path: str | Path) -> dict:
 
 def read_agent_config(path: str | Path) -> Config:
     """The config an agent folder was made with (its agent.json), without loading weights."""
-    from symjax.config import from_dict
-
     try:
         return from_dict(read_agent_meta(path)["config"])
     except (TypeError, ValueError) as exc:
@@ -148,15 +155,6 @@ def read_agent_config(path: str | Path) -> Config:
 def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
     """The agent saved in folder `path` (no training). With `cfg`, the agent must have been made
     under the same model, training and CNMP settings (AgentError names the first that differs)."""
-    from flax import nnx
-
-    from symjax.config import from_dict
-    from symjax.models.cnmp import CNMP
-    from symjax.train.ckpt import CheckpointError, load_arrays
-    from symjax.train.cnmp_loop import Controller, TrajNorm
-    from symjax.train.data import Norm
-    from symjax.train.loop import Trained, build_model
-
     path = Path(path)
     meta = read_agent_meta(path)
     made = from_dict(meta["config"])
@@ -199,8 +197,6 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
 def action_primitives(z_a: np.ndarray, primitive: np.ndarray) -> dict[int, str]:
     """{action symbol: name of the exploration primitive most of its rows ran} from the training
     rows' symbols z_a [N] and primitive labels [N]."""
-    from symjax.sim.primitives import PRIMITIVES
-
     return {
         int(a): PRIMITIVES[int(np.bincount(primitive[z_a == a]).argmax())] for a in np.unique(z_a)
     }
@@ -215,13 +211,6 @@ def abstract_split(make, state: Path | None = None):
     file `state` (save_arrays of it) when that exists; else make() is traced once and only the
     operations the rest depends on are run again, eagerly and one by one as construction runs
     them, so that the values are those construction gives, bit for bit."""
-    import jax
-    import jax.core
-    from flax import nnx
-    from jax.extend.core import Var
-
-    from symjax.train.ckpt import load_arrays
-
     box = {}
 
     def split():
@@ -249,8 +238,6 @@ def abstract_split(make, state: Path | None = None):
 
 def jax_stack(tree):
     """A leading seed axis of one on every leaf (the layout of Trained.params)."""
-    import jax
-
     # on the host, then one transfer per leaf: jnp.asarray and jnp indexing would each compile a
     # small program per leaf shape (seconds for a network)
     return jax.tree.map(lambda x: jax.device_put(np.asarray(x)[None]), tree)
@@ -268,8 +255,7 @@ def train_agent(
 
     train_dir: a `symjax train` output whose `ours/` holds all of cfg.train.seeds (Table I); when
     given, its seed 0 network is the agent's (loaded, or finished there) instead of a new run."""
-    from symjax.data.dataset import load_dataset
-    from symjax.train.loop import train_variant
+    from symjax.train.loop import train_variant  # training only, as in build_agent
 
     out = Path(out)
     ds = load_dataset(data)

@@ -12,16 +12,7 @@ from symjax.act.tasks import task1_tests, task2_tests, task_params
 from symjax.config import Config
 from symjax.sim.backends import make_engine
 from symjax.sim.scene import build_scene
-
-
-def object_symbol(trained, obj: str, cfg: Config, seed_index: int = 0) -> int:
-    """z_o of an object from its depth image through the trained object encoder (visual symbol)."""
-    from symjax.fewshot import visual_logits
-    from symjax.models.bottleneck import binarize, bits_to_int
-
-    logits = visual_logits(trained, cfg, [obj], seed_index)
-    return int(np.asarray(bits_to_int(binarize(logits)))[0])
-
+from symjax.train.inference import object_symbol as object_symbol  # the visual z_o of an object
 
 # the progress bar over tests of the enclosing `tests_progress` block (None: no bar)
 _BAR: contextvars.ContextVar = contextvars.ContextVar("symjax_tests_bar", default=None)

@@ -23,14 +23,14 @@ from symjax.baselines.dp_schedule import alphas_cumprod, inference_timesteps, sa
 from symjax.baselines.dp_windows import obs_lowdim
 from symjax.config import DiffusionConfig
 from symjax.data.dataset import Dataset, DatasetError
-from symjax.data.norm import ACTION_FLOOR, POSITION_FLOOR, from_unit, limits, to_unit
+from symjax.data.norm import ACTION_FLOOR, POSITION_FLOOR, Stats, from_unit, limits, to_unit
 from symjax.models.crop import center_crop
 
 REQUIRED = ("depth", "actions", "positions")
 
 
 @dataclasses.dataclass(frozen=True)
-class DPNorm:
+class DPNorm(Stats):
     """Normalisation statistics of the training rows, saved next to the checkpoint."""
 
     action_min: np.ndarray  # [7]
@@ -50,14 +50,6 @@ class DPNorm:
             float(d.mean()),
             float(max(d.std(), 1e-3)),
         )
-
-    def to_dict(self) -> dict:
-        return {k: np.asarray(v).tolist() for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> DPNorm:
-        arr = {k: np.asarray(v, np.float32) for k, v in d.items() if not k.startswith("depth")}
-        return cls(**arr, depth_mean=float(d["depth_mean"]), depth_std=float(d["depth_std"]))
 
     def positions(self, x) -> np.ndarray:
         """Object positions [..., 3] (m) -> [-1, 1], float32."""

@@ -9,6 +9,8 @@ differences are noise for that quantity.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 # joint trajectories [.., 7]: six arm joints (rad), then the gripper half-opening (m)
@@ -44,3 +46,21 @@ def from_unit(u, lo, hi, floor):
     """Inverse of to_unit."""
     centre, half = (np.asarray(lo) + hi) / 2, np.maximum(np.asarray(hi) - lo, floor) / 2
     return np.asarray(u) * half + centre
+
+
+@dataclasses.dataclass(frozen=True)
+class Stats:
+    """Base of the normalisers' frozen dataclasses: each field an array [C] (float32 once loaded)
+    or a float, saved as JSON lists and numbers (norm.json, agent.json)."""
+
+    def to_dict(self) -> dict:
+        return {
+            f.name: np.asarray(getattr(self, f.name)).tolist() for f in dataclasses.fields(self)
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        floats = {f.name for f in dataclasses.fields(cls) if f.type in (float, "float")}
+        return cls(
+            **{k: float(v) if k in floats else np.asarray(v, np.float32) for k, v in d.items()}
+        )

@@ -1,8 +1,7 @@
-"""CNMP training (an epoch body run by train/shell.py) and the Controller, its host handle."""
+"""CNMP training (an epoch body run by train/shell.py) and the controller's trajectory error."""
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 from pathlib import Path
@@ -14,117 +13,21 @@ import optax
 from flax import nnx
 
 from symjax.config import Config
-from symjax.data.norm import ACTION_FLOOR, mean_std
-from symjax.models.bottleneck import int_to_bits
-from symjax.models.cnmp import (
-    CNMP,
-    N_JOINTS,
-    gammas_from_symbols,
-    generate,
-    make_epoch_fn,
-    make_step_fn,
-    random_batches,
-)
+from symjax.models.cnmp import CNMP, N_JOINTS
 from symjax.sharding import make_mesh, replicate
-from symjax.train.loop import resolve_epoch_mode
-from symjax.train.shell import Checkpoints, Epoch, Run, TrainingError, resume, train_epochs
+from symjax.train.cnmp_step import make_epoch_fn, make_step_fn, random_batches
+from symjax.train.inference import Controller, TrajNorm
+from symjax.train.shell import (
+    Checkpoints,
+    Epoch,
+    Run,
+    TrainingError,
+    resolve_epoch_mode,
+    resume,
+    train_epochs,
+)
 
 ARM = slice(0, 6)  # the UR10e joints (rad); index 6 is the gripper opening (m)
-
-
-@dataclasses.dataclass(frozen=True)
-class TrajNorm:
-    """Per-joint standardisation of the demonstrated trajectories, from the training set."""
-
-    mean: np.ndarray  # [7]
-    std: np.ndarray  # [7]
-
-    @classmethod
-    def fit(cls, trajs: np.ndarray) -> TrajNorm:
-        """trajs [N, T, 7] raw."""
-        return cls(*mean_std(trajs, ACTION_FLOOR))
-
-    def standardise(self, x: np.ndarray) -> np.ndarray:
-        return ((np.asarray(x) - self.mean) / self.std).astype(np.float32)
-
-    def raw(self, x: np.ndarray) -> np.ndarray:
-        return (np.asarray(x) * self.std + self.mean).astype(np.float32)
-
-    def to_dict(self) -> dict:
-        return {k: np.asarray(v).tolist() for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> TrajNorm:
-        return cls(**{k: np.asarray(v, np.float32) for k, v in d.items()})
-
-
-@functools.partial(jax.jit, static_argnums=(0, 5))
-def _generate(graphdef, params, rest, gamma, theta0, T):
-    return generate(nnx.merge(graphdef, params, rest), gamma, theta0, T)
-
-
-def _bits(z, k: int, name: str) -> np.ndarray:
-    """Integer symbols [...] -> bits [..., k]; float arrays are taken as bits [..., k] already."""
-    z = np.asarray(z)
-    if np.issubdtype(z.dtype, np.integer):
-        if np.any(z < 0) or np.any(z >= 2**k):
-            raise ValueError(f"{name} symbols must lie in 0..{2**k - 1}, got {z}")
-        return np.asarray(int_to_bits(z, k))
-    if z.shape[-1:] != (k,):
-        raise ValueError(f"{name} bits must have a last axis of {k}, got shape {z.shape}")
-    return z.astype(np.float32)
-
-
-@dataclasses.dataclass
-class Controller:
-    """A trained CNMP with its standardisation: symbols and a start pose -> joint trajectories."""
-
-    graphdef: nnx.GraphDef
-    params: nnx.State
-    rest: nnx.State
-    norm: TrajNorm
-    T: int
-    s_o: int
-    s_a: int
-
-    def model(self) -> CNMP:
-        return nnx.merge(self.graphdef, self.params, self.rest)
-
-    def generate(self, gamma, theta0_raw) -> tuple[np.ndarray, np.ndarray]:
-        """gamma [..., G], theta0_raw [..., 7] -> (mean [..., T, 7], std [..., T, 7]) raw units.
-        Batches run padded to a power of two, so that a few compiled sizes serve every call."""
-        gamma, theta0 = np.asarray(gamma, np.float32), np.asarray(theta0_raw, np.float32)
-        batch = np.broadcast_shapes(gamma.shape[:-1], theta0.shape[:-1])
-        g = np.broadcast_to(gamma, batch + gamma.shape[-1:]).reshape(-1, gamma.shape[-1])
-        th = np.broadcast_to(theta0, batch + (N_JOINTS,)).reshape(-1, N_JOINTS)
-        n = len(g)
-        if n == 0:
-            empty = np.zeros(batch + (self.T, N_JOINTS), np.float32)
-            return empty, empty
-        pad = ((0, (1 << max(n - 1, 0).bit_length()) - n), (0, 0))
-        mean, std = _generate(
-            self.graphdef,
-            self.params,
-            self.rest,
-            jnp.asarray(np.pad(g, pad, mode="edge")),
-            jnp.asarray(self.norm.standardise(np.pad(th, pad, mode="edge"))),
-            self.T,
-        )
-        shape = batch + (self.T, N_JOINTS)
-        mean, std = np.asarray(mean)[:n].reshape(shape), np.asarray(std)[:n].reshape(shape)
-        return self.norm.raw(mean), std * self.norm.std
-
-    def trajectory(self, z_o, z_a, p0, theta0_raw) -> np.ndarray:
-        """Mean joint trajectory [..., T, 7] (rad, gripper m) for object symbol z_o and action
-        symbol z_a (ints [...] or bits [..., s_o] / [..., s_a]), object position p0 [..., 3] (m)
-        and start pose theta0_raw [7] or [..., 7]; batch axes broadcast."""
-        zo, za = _bits(z_o, self.s_o, "z_o"), _bits(z_a, self.s_a, "z_a")
-        p0, theta0 = np.asarray(p0, np.float32), np.asarray(theta0_raw, np.float32)
-        batch = np.broadcast_shapes(zo.shape[:-1], za.shape[:-1], p0.shape[:-1], theta0.shape[:-1])
-        gamma = np.asarray(
-            gammas_from_symbols(*(np.broadcast_to(x, batch + x.shape[-1:]) for x in (zo, za, p0)))
-        )
-        return self.generate(gamma, np.broadcast_to(theta0, batch + theta0.shape[-1:]))[0]
 
 
 def trajectory_error_rad(

@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 
 from symjax.data.dataset import Dataset, DatasetError
-from symjax.data.norm import ACTION_FLOOR, EFFECT_FLOOR, mean_std
+from symjax.data.norm import ACTION_FLOOR, EFFECT_FLOOR, Stats, mean_std
 
 
 @dataclasses.dataclass(frozen=True)
-class Norm:
+class Norm(Stats):
     """Per-channel standardisation of effects and actions, from the training rows only."""
 
     effect_mean: np.ndarray  # [7]
@@ -22,13 +22,6 @@ class Norm:
     @classmethod
     def fit(cls, effects: np.ndarray, actions: np.ndarray) -> Norm:
         return cls(*mean_std(effects, EFFECT_FLOOR), *mean_std(actions, ACTION_FLOOR))
-
-    def to_dict(self) -> dict:
-        return {k: np.asarray(v).tolist() for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Norm:
-        return cls(**{k: np.asarray(v, np.float32) for k, v in d.items()})
 
 
 def stratified_split(objects: np.ndarray, n_test: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

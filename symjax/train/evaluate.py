@@ -7,7 +7,7 @@ import numpy as np
 from symjax.data.dataset import Dataset
 from symjax.models.bottleneck import bits_to_int
 from symjax.sim.primitives import PRIMITIVES
-from symjax.train.loop import Trained
+from symjax.train.inference import Trained
 from symjax.train.losses import position_error_cm
 
 

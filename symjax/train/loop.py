@@ -15,25 +15,22 @@ from flax import nnx
 
 from symjax.config import Config
 from symjax.data.dataset import Dataset
-from symjax.models.effect_net import EffectNet
 from symjax.sharding import make_mesh, replicate
-from symjax.train.data import Norm, Splits, make_splits, model_inputs
+from symjax.train.data import Norm, make_splits, model_inputs
+from symjax.train.inference import VARIANTS, Trained, build_model, make_predict_fn
 from symjax.train.losses import ALL_CHANNELS, FORCE_CONTACT
-from symjax.train.shell import Checkpoints, Epoch, Run, TrainingError, resume, train_epochs
-from symjax.train.step import epoch_plan, make_epoch_fn, make_predict_fn, make_step_fn
-
-VARIANTS = ("ours", "single_stage", "fully_connected")
-
+from symjax.train.shell import (
+    Checkpoints,
+    Epoch,
+    Run,
+    TrainingError,
+    resolve_epoch_mode,
+    resume,
+    train_epochs,
+)
+from symjax.train.step import epoch_plan, make_epoch_fn, make_step_fn
 
 BEST = ("best_params", "best_val", "since_best")  # the early-stopping part of the state
-
-
-def build_model(cfg: Config, variant: str, seed: int) -> EffectNet:
-    if variant not in VARIANTS:
-        raise TrainingError(f"unknown variant {variant!r}: choose one of {', '.join(VARIANTS)}")
-    return EffectNet(
-        cfg.model, cfg.sim.T, variant == "fully_connected", nnx.Rngs(seed), cfg.sim.depth_size
-    )
 
 
 def stage_of(cfg: Config, variant: str, epoch: int) -> int:
@@ -54,16 +51,6 @@ def stopped(cfg: Config, since_best: np.ndarray) -> bool:
     cfg.train.patience epochs (never when patience is 0)."""
     p = cfg.train.patience
     return p > 0 and bool(np.all(np.asarray(since_best) >= p))
-
-
-def resolve_epoch_mode(mode: str) -> str:
-    """auto -> scan on an accelerator; loop on CPU, where XLA runs a scanned epoch ~5x slower than
-    the same jitted steps called from Python (measured on the 2-core CPU: 5.5 s vs 1.0 s)."""
-    if mode == "auto":
-        return "scan" if jax.default_backend() != "cpu" else "loop"
-    if mode not in ("scan", "loop"):
-        raise TrainingError(f"unknown epoch mode {mode!r}: choose auto, scan or loop")
-    return mode
 
 
 def make_epoch_runner(
@@ -111,35 +98,6 @@ def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
-@dataclasses.dataclass
-class Trained:
-    """A trained variant: one graphdef, params stacked over seeds, normalisation, splits."""
-
-    cfg: Config
-    variant: str
-    seeds: tuple[int, ...]
-    graphdef: nnx.GraphDef
-    params: nnx.State  # leading axis = seed
-    rest: nnx.State
-    norm: Norm
-    splits: Splits
-
-    def model(self, i: int) -> EffectNet:
-        return nnx.merge(self.graphdef, jax.tree.map(lambda x: x[i], self.params), self.rest)
-
-    @functools.cached_property
-    def _predict_fn(self):  # compiled once per Trained, not once per call
-        return jax.jit(jax.vmap(make_predict_fn(self.graphdef), in_axes=(0, None, None, None)))
-
-    def predict(self, depth: np.ndarray, actions_raw: np.ndarray):
-        """Effects in physical units [S, N, T, 7] and symbols z_o [S, N, s_o], z_a [S, N, s_a]."""
-        fn = self._predict_fn
-        a = (actions_raw - self.norm.action_mean) / self.norm.action_std
-        e, zo, za = fn(self.params, self.rest, jnp.asarray(depth), jnp.asarray(a))
-        e = np.asarray(e) * self.norm.effect_std + self.norm.effect_mean
-        return e, np.asarray(zo), np.asarray(za)
-
-
 def train_variant(
     cfg: Config,
     ds: Dataset,
@@ -156,6 +114,8 @@ def train_variant(
     stop_after: end after this many epochs in this call (tests of resumption). load_only: the run
     must be finished already (TrainingError otherwise): an evaluation loads, it never trains.
     """
+    if variant not in VARIANTS:
+        raise TrainingError(f"unknown variant {variant!r}: choose one of {', '.join(VARIANTS)}")
     seeds = tuple(seeds or cfg.train.seeds)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""The effect loss (the paper's Eq. 4) with a channel mask for the two stages."""
+"""The effect loss (the paper's Eq. 4) with a channel mask for the two stages; the CNMP's NLL."""
 
 from __future__ import annotations
 
@@ -42,3 +42,17 @@ def code_usage_entropy(logits: jax.Array, bit_mask: jax.Array | None = None) -> 
     usage = jnp.mean(jnp.exp(log_q), axis=0)
     h = -jnp.sum(usage * jnp.log(jnp.clip(usage, 1e-12, 1.0)))
     return h / jnp.maximum(jnp.sum(keep) * jnp.log(2.0), 1e-12)
+
+
+def gaussian_nll(
+    mean: jax.Array, std: jax.Array, target: jax.Array, target_mask: jax.Array | None = None
+) -> jax.Array:
+    """Mean negative log-likelihood of target under N(mean, diag std^2): summed over the joint axis
+    (one diagonal Gaussian per point, as in CNMP), averaged over the (unmasked) target points.
+    mean, std, target [..., n_tgt, 7]; target_mask [..., n_tgt] (1 = counted) -> []."""
+    z = (target - mean) / std
+    nll = jnp.sum(0.5 * jnp.square(z) + jnp.log(std) + 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+    if target_mask is None:
+        return jnp.mean(nll)
+    keep = jnp.broadcast_to(target_mask > 0, nll.shape)
+    return jnp.sum(jnp.where(keep, nll, 0.0)) / jnp.maximum(keep.sum(), 1)

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
@@ -52,6 +53,16 @@ class Epoch:
     row: dict[str, Any] = dataclasses.field(default_factory=dict)
     postfix: dict[str, Any] = dataclasses.field(default_factory=dict)
     done: bool = False
+
+
+def resolve_epoch_mode(mode: str) -> str:
+    """auto -> scan on an accelerator; loop on CPU, where XLA runs a scanned epoch ~5x slower than
+    the same jitted steps called from Python (measured on the 2-core CPU: 5.5 s vs 1.0 s)."""
+    if mode == "auto":
+        return "scan" if jax.default_backend() != "cpu" else "loop"
+    if mode not in ("scan", "loop"):
+        raise TrainingError(f"unknown epoch mode {mode!r}: choose auto, scan or loop")
+    return mode
 
 
 def truncate_metrics(path: Path, epoch: int) -> None:

@@ -1,15 +1,33 @@
-"""The pure training core: one epoch of minibatch Adam steps as a lax.scan; batched prediction."""
+"""The pure training core: one epoch of minibatch Adam steps as a lax.scan, and the optimiser
+update and scanned epoch that the CNMP's step (cnmp_step.py) shares."""
 
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 import optax
 from flax import nnx
 from jax.sharding import Mesh
 
 from symjax.sharding import constrain_batch
 from symjax.train.losses import code_usage_entropy, effect_loss
+
+
+def apply_grads(tx: optax.GradientTransformation, grads, opt_state, params):
+    """One optimiser update -> (params, opt_state)."""
+    updates, opt_state = tx.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
+
+
+def scan_epoch(step, params, opt_state, xs):
+    """An epoch as one lax.scan of step(params, opt_state, *x) -> (params, opt_state, loss) over
+    the per-step inputs xs (leading axis = step) -> (params, opt_state, losses [n_steps])."""
+
+    def body(carry, x):
+        params, opt_state, loss = step(*carry, *x)
+        return (params, opt_state), loss
+
+    (params, opt_state), losses = jax.lax.scan(body, (params, opt_state), xs)
+    return params, opt_state, losses
 
 
 def epoch_plan(key: jax.Array, n: int, batch_size: int) -> tuple[jax.Array, jax.Array]:
@@ -53,8 +71,7 @@ def make_step_fn(
     def step(params, opt_state, rest, data, idx, key, action_mask, channel_mask):
         batch = constrain_batch(jax.tree.map(lambda a: a[idx], data), mesh)
         (_, loss), grads = grad_fn(params, rest, batch, key, action_mask, channel_mask)
-        updates, opt_state = tx.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, loss
+        return *apply_grads(tx, grads, opt_state, params), loss
 
     return step
 
@@ -73,33 +90,11 @@ def make_epoch_fn(
 
     def epoch(params, opt_state, rest, data, key, action_mask, channel_mask):
         idx, keys = epoch_plan(key, data["effects"].shape[0], batch_size)
-
-        def body(carry, xs):
-            params, opt_state, loss = step(*carry, rest, data, *xs, action_mask, channel_mask)
-            return (params, opt_state), loss
-
-        (params, opt_state), losses = jax.lax.scan(body, (params, opt_state), (idx, keys))
-        return params, opt_state, losses
+        return scan_epoch(
+            lambda p, o, i, k: step(p, o, rest, data, i, k, action_mask, channel_mask),
+            params,
+            opt_state,
+            (idx, keys),
+        )
 
     return epoch
-
-
-def make_predict_fn(graphdef: nnx.GraphDef, chunk: int = 512):
-    """-> predict(params, rest, depth, actions) -> (effects [N, T, 7] standardised, z_o, z_a) with
-    deterministic (rounded) symbols, evaluated in chunks under lax.map to bound memory."""
-
-    def predict(params, rest, depth, actions):
-        model = nnx.merge(graphdef, params, rest)
-        n = depth.shape[0]
-        size = min(chunk, n)  # a small set is not padded up to a whole chunk
-        pad = (-n) % size
-        d = jnp.pad(depth, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(
-            -1, size, *depth.shape[1:]
-        )
-        a = jnp.pad(actions, ((0, pad), (0, 0), (0, 0)), mode="edge").reshape(
-            -1, size, *actions.shape[1:]
-        )
-        out = jax.lax.map(lambda xs: model(xs[0], xs[1]), (d, a))
-        return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:])[:n], out)
-
-    return predict
