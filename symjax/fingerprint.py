@@ -46,9 +46,10 @@ def check(out: str | Path, fp: dict, write: bool = True) -> None:
             raise FingerprintError(f"{path}: unreadable ({exc}); remove the run folder") from None
         diff = [f for f in differences(old.get("config", {}), fp["config"]) if f not in _FREE]
         if diff:
+            there, now = field_at(old["config"], diff[0]), field_at(fp["config"], diff[0])
             raise FingerprintError(
                 f"{out} holds a run made with another config: {diff[0]} differs "
-                f"({_at(old['config'], diff[0])!r} there, {_at(fp['config'], diff[0])!r} now); "
+                f"({there!r} there, {now!r} now); "
                 "choose another --out or run it with its own settings"
             )
         if old.get("data") != fp["data"]:
@@ -71,7 +72,8 @@ def require(out: str | Path, fp: dict) -> None:
     check(out, fp, write=False)
 
 
-def _at(d: dict, dotted: str):
+def field_at(d: dict, dotted: str):
+    """The value at a dotted path ("train.lr") of nested dicts, None where a key is missing."""
     for k in dotted.split("."):
         d = d.get(k) if isinstance(d, dict) else None
     return d

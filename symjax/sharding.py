@@ -70,7 +70,7 @@ def pad_batch(tree, multiple: int) -> tuple[object, int]:
 
 def shard_batch(tree, mesh: Mesh) -> tuple[object, int]:
     """Host arrays [n, ...] -> arrays [n + pad, ...] split over "data" (padded to a multiple of
-    the device count), and n, for `unpad` on the outputs."""
+    the device count), and n (the outputs' first n rows are the real ones)."""
     padded, n = pad_batch(tree, mesh.size)
     return jax.device_put(padded, batch_sharding(mesh)), n
 
@@ -86,8 +86,3 @@ def to_host(tree):
         return np.asarray(a)
 
     return jax.tree.map(one, tree)
-
-
-def unpad(tree, n: int):
-    """The first n rows of every leaf (drops what `shard_batch` padded)."""
-    return jax.tree.map(lambda a: a[:n], tree)

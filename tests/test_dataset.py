@@ -62,9 +62,6 @@ def test_round_trip(tmp_path):
     assert m["complete"] is True and m["schema_version"] == 1 and m["counts"] == {"ball": 2}
     assert [e["file"] for e in m["shards"]] == ["shard-00000.npz", "shard-00001.npz"]
     assert [e["rows"] for e in m["shards"]] == [3, 4]
-    sub = d.subset(d.arrays["object"] == 0)
-    assert sub.n == int((d.arrays["object"] == 0).sum())
-    np.testing.assert_array_equal(d.subset([6, 0]).arrays["seed"], d.arrays["seed"][[6, 0]])
 
 
 def test_shards_sorted_and_float64_cast(tmp_path):
@@ -225,13 +222,3 @@ def test_read_manifest_errors(tmp_path):
     (tmp_path / "manifest.json").write_text(json.dumps({"schema_version": 2, "shards": []}))
     with pytest.raises(DatasetError, match="schema_version"):
         load_dataset(tmp_path)
-
-
-def test_effect_stats():
-    e = np.zeros((4, 5, 7), np.float32)
-    e[..., 0] = np.arange(20).reshape(4, 5)
-    mean, std = ds.effect_stats(e)
-    assert mean.shape == std.shape == (7,)
-    np.testing.assert_allclose(mean[0], 9.5)
-    np.testing.assert_allclose(std[0], np.std(np.arange(20)), rtol=1e-6)
-    np.testing.assert_array_equal(std[1:], 1e-6 * np.ones(6, np.float32))

@@ -1,9 +1,8 @@
-"""Object-centred depth images: shape, range, object types differ, MJX ray casting equals C."""
+"""Object-centred depth images: shape, range, object types differ."""
 
-import mujoco
 import numpy as np
 
-from symjax.sim.depth import depth_image, depth_image_mjx, depth_images
+from symjax.sim.depth import depth_images
 from symjax.sim.objects import NOVEL, SEEN
 from symjax.sim.scene import build_scene
 
@@ -27,20 +26,3 @@ def test_depth_images_shape_range_and_objects_differ(sim_cfg):
                 assert np.abs(imgs[a] - imgs[b]).max() > 0.005
             else:
                 assert np.abs(imgs[a] - imgs[b]).max() > 0.01, (a, b)
-
-
-def test_mjx_ray_depth_equals_c(sim_cfg):
-    from mujoco import mjx
-
-    scene = build_scene("block_z")
-    d = mujoco.MjData(scene.m)
-    d.qpos[:] = scene.home_qpos([0.62, 0.03])
-    mujoco.mj_kinematics(scene.m, d)
-    centre = d.qpos[scene.obj_qpos : scene.obj_qpos + 3]
-    want = depth_image(scene, d, centre, sim_cfg.camera_height, 16, sim_cfg.camera_fovy)
-    mx = mjx.put_model(scene.m, impl="jax")
-    dx = mjx.kinematics(mx, mjx.put_data(scene.m, d, impl="jax"))
-    got = np.asarray(
-        depth_image_mjx(mx, dx, centre, sim_cfg.camera_height, 16, sim_cfg.camera_fovy)
-    )
-    np.testing.assert_allclose(got, want, atol=1e-4)

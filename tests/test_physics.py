@@ -6,12 +6,21 @@ import numpy as np
 import pytest
 
 from symjax.data.stats import interaction_outcomes
-from symjax.sim.backends import BackendError, CpuEngine, expand_ctrl, simulate
+from symjax.sim.backends import BackendError, CpuEngine, expand_ctrl
 from symjax.sim.primitives import PICK_X, PICK_Y, PUSH, primitive_trajectory
 from symjax.sim.recorder import effects, readings
 from symjax.sim.scene import build_scene
 
 KEY_DIRS = np.array([0.3, 2.0, 3.6, 5.2])  # push / carry directions tried (rad)
+
+
+def simulate_cpu(scene, qpos, ctrl, n_sub):
+    """ctrl [B, T, 7] from qpos [B, nq] on the C MuJoCo engine, as collection runs it."""
+    engine = CpuEngine(scene, n_sub)
+    try:
+        return engine.run(qpos, ctrl)
+    finally:
+        engine.close()
 
 
 def run(name, primitive, sim_cfg, directions=KEY_DIRS, lift=0.12, xy=(0.65, 0.0)):
@@ -26,7 +35,7 @@ def run(name, primitive, sim_cfg, directions=KEY_DIRS, lift=0.12, xy=(0.65, 0.0)
     )
     ctrl, params = np.asarray(ctrl), np.asarray(params)
     qpos = np.stack([scene.home_qpos(np.asarray(pos))] * len(ctrl))
-    roll = simulate(scene, qpos, ctrl, sim_cfg.n_sub, "cpu")
+    roll = simulate_cpu(scene, qpos, ctrl, sim_cfg.n_sub)
     return scene, readings(scene, roll.sensordata, sim_cfg.contact_threshold), params
 
 
@@ -160,7 +169,7 @@ def test_partial_execution_stops_the_action_and_releases(sim_cfg):
     assert ctrl.shape == (3, sim_cfg.T + n_epi, 7)
     np.testing.assert_array_equal(ctrl[0, :26], np.asarray(push)[:26])
     qpos = np.stack([scene.home_qpos(np.asarray(pos))] * 3)
-    roll = simulate(scene, qpos, ctrl, sim_cfg.n_sub, "cpu")
+    roll = simulate_cpu(scene, qpos, ctrl, sim_cfg.n_sub)
     rec = readings(scene, roll.sensordata, sim_cfg.contact_threshold)
     disp = np.linalg.norm(rec["positions"][:, -1, :2] - rec["positions"][:, 0, :2], axis=1)
     assert 0.04 < disp[0] < disp[1] - 0.05  # a push cut halfway moves the cube part of the way

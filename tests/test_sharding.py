@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from symjax.sharding import DeviceError, make_mesh, pad_batch, unpad
+from symjax.sharding import DeviceError, make_mesh, pad_batch
 
 N = 4
 WORKER = Path(__file__).with_name("sharded_worker.py")
@@ -68,7 +68,7 @@ def test_padding_round_trip():
     padded, n = pad_batch(tree, 4)
     assert n == 5 and padded["a"].shape == (8,) and padded["b"].shape == (8, 2)
     np.testing.assert_array_equal(padded["a"][5:], [4.0, 4.0, 4.0])  # valid rows, not zeros
-    np.testing.assert_array_equal(unpad(padded, n)["a"], tree["a"])
+    np.testing.assert_array_equal(padded["a"][:n], tree["a"])
     assert pad_batch(tree, 5)[0] is tree
 
 

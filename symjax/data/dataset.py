@@ -322,16 +322,6 @@ class Dataset:
     def objects(self) -> list[str]:
         return list(self.manifest["objects"])
 
-    def subset(self, mask_or_idx: np.ndarray | list) -> Dataset:
-        """Rows picked by a boolean mask [N] or an integer index array; the manifest is shared."""
-        sel = np.asarray(mask_or_idx)
-        if sel.dtype == bool and sel.shape != (self.n,):
-            raise DatasetError(f"subset: mask has shape {sel.shape}, dataset has {self.n} rows")
-        if sel.dtype != bool and sel.size and sel.dtype.kind not in "iu":
-            raise DatasetError(f"subset: index must be a bool mask or integers, got {sel.dtype}")
-        sel = sel.astype(np.int64) if sel.dtype != bool else sel
-        return Dataset(self.manifest, {k: v[sel] for k, v in self.arrays.items()})
-
 
 def _check_plan(m: dict, entries: list, where: Path, complete: bool) -> dict[int, tuple]:
     """The manifest's collect plan (if it has one) as {index: (object name, rows)}; the shard
@@ -409,13 +399,3 @@ def load_dataset(
         parts = [{k: np.zeros(shape[k], dt) for k, (dt, _) in ARRAY_SPECS.items()}]
     cat = {k: np.concatenate([p[k] for p in parts]) for k in ARRAY_SPECS}
     return Dataset(m, cat)
-
-
-def effect_stats(effects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-channel mean [7] and std [7] (floored at 1e-6) of effects [N, T, 7] over N and T."""
-    e = np.asarray(effects, dtype=np.float64)
-    if e.ndim != 3 or e.shape[-1] != 7 or e.shape[0] * e.shape[1] == 0:
-        raise DatasetError(f"effect_stats: expected non-empty effects [N, T, 7], got {e.shape}")
-    mean = e.mean(axis=(0, 1))
-    std = np.maximum(e.std(axis=(0, 1)), 1e-6)
-    return mean.astype(np.float32), std.astype(np.float32)

@@ -522,12 +522,3 @@ def make_engine(scene: Scene | Sequence[Scene], n_sub: int, backend: str = "auto
     if kind == "cpu":
         return CpuEngine(scene, n_sub)
     return MjxEngine(scene, n_sub, mesh, impl="warp" if kind == "mjx-warp" else "jax")
-
-
-def simulate(scene: Scene, qpos, ctrl, n_sub: int, backend: str = "auto") -> Rollout:
-    """One-shot convenience: run ctrl [B, T, 7] from qpos [B, nq] on the chosen backend."""
-    engine = make_engine(scene, n_sub, backend)
-    try:
-        return engine.run(qpos, ctrl)
-    finally:
-        engine.close()

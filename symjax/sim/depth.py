@@ -67,17 +67,3 @@ def depth_images(
         mujoco.mj_kinematics(scene.m, d)
         out[i] = depth_image(scene, d, q[scene.obj_qpos : scene.obj_qpos + 3], height, size, fovy)
     return out
-
-
-def depth_image_mjx(mx, dx, centre, height: float, size: int, fovy: float):
-    """JAX twin of depth_image for one scene: mjx.ray vmapped over the pixel rays ->
-    [size, size]."""
-    import jax
-    import jax.numpy as jnp
-    from mujoco import mjx
-
-    dirs = jnp.asarray(ray_directions(size, fovy), jnp.float32)
-    pnt = jnp.array([centre[0], centre[1], height], jnp.float32)
-    dist, _ = jax.vmap(lambda v: mjx.ray(mx, dx, pnt, v, geomgroup=GEOMGROUP))(dirs)
-    depth = jnp.where(dist >= 0, dist * -dirs[:, 2], height + 1.0)
-    return depth.reshape(size, size)

@@ -12,7 +12,6 @@ import numpy as np
 
 from symjax.sim.objects import MJCF_DIR, ObjectSpec, load_object_spec, resolve_object
 
-ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 GRIPPER_OPEN = 0.055  # finger joint target (m): inner pad faces 11 cm apart
 GRIPPER_CLOSED = 0.0
 # Elbow-up, tool-down configuration with the TCP at (0.65, 0, 0.35), yaw 0 (found by solve_ik).

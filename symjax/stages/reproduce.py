@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from symjax.config import Config, differences
+from symjax.fingerprint import field_at
 
 STAGES = (
     "collect", "train", "cnmp", "tasks", "oracle", "fewshot", "baseline", "ablation", "videos",
@@ -58,19 +59,13 @@ def _check_config(cfg: Config, out: Path) -> None:
         diff = [d for d in differences(old, new) if d not in _EXECUTION_ONLY]
         if diff:
             first = diff[0]
-            a, b = _field(old, first), _field(new, first)
+            a, b = field_at(old, first), field_at(new, first)
             more = f" (and {len(diff) - 1} more: {', '.join(diff[1:4])})" if len(diff) > 1 else ""
             raise StageError(
                 f"{out} holds a run with {first} = {json.dumps(a)}, this call asks for "
                 f"{json.dumps(b)}{more}; use another --out or the run's preset and overrides"
             )
     _write_json(path, new)
-
-
-def _field(d: dict, dotted: str):
-    for k in dotted.split("."):
-        d = d.get(k) if isinstance(d, dict) else None
-    return d
 
 
 class Runner:
