@@ -250,7 +250,13 @@ def cmd_fewshot(args, cfg: Config) -> None:
         print(f"  z_o={z}: effect error {err:.3f} (position {cm:.2f} cm)  seen: {carriers}")
     print(
         f"effect symbol {res['effect_symbol']} (nearest seen: {res['nearest_seen_by_effect']}); "
-        f"visual symbol {res['visual_symbol']} (nearest seen: {res['nearest_seen_by_visual']})"
+        f"visual symbol {res['visual_symbol']} ("
+        + (
+            f"nearest seen: {res['nearest_seen_by_visual']}"
+            if res["visual_symbol_carriers"]
+            else f"no seen object carries it; closest look: {res['nearest_seen_by_visual']}"
+        )
+        + ")"
     )
 
 
@@ -461,9 +467,7 @@ def build_parser(preset: str = "quick") -> argparse.ArgumentParser:
     ck.add_argument("--partial", action="store_true", help="not every stage ran: no missing keys")
     ck.set_defaults(func=cmd_check, preset="quick", out=None, out_template=None, quiet=True)
 
-    b = sub.add_parser(
-        "bench", help="measure speed on this machine -> runs/bench/<machine>.json"
-    )
+    b = sub.add_parser("bench", help="measure speed on this machine -> runs/bench/<machine>.json")
     common(b, "runs/bench")  # never over the committed results/bench
     b.add_argument("what", choices=["collect", "train", "plan", "all"])
     b.add_argument("--machine", default=None, help="name for the JSON file (default: derived)")

@@ -147,6 +147,10 @@ def categorise(
         "visual_symbol": visual,
         "nearest_seen_by_effect": nearest_with_symbol(match.symbol, seen, replay),
         "nearest_seen_by_visual": nearest_with_symbol(visual, seen, vis_dist),
+        # the seen objects that carry each symbol: none for a symbol no seen object has, whose
+        # nearest seen object is then only the closest look
+        "effect_symbol_carriers": sorted(o for o, z in seen.items() if z == match.symbol),
+        "visual_symbol_carriers": sorted(o for o, z in seen.items() if z == visual),
         "candidate_errors": {
             int(c): float(e) for c, e in zip(match.candidates, match.errors, strict=True)
         },

@@ -225,3 +225,14 @@ def test_chart_bars_are_the_table_rows_and_the_papers_values():
     torus = chart_entries(res, "task2", "torus")
     assert torus["paper_ours"] == (56.33, None) and "ik" not in torus
     assert planning_chart(res, [], None) is None
+
+
+def test_a_symbol_no_seen_object_carries_is_named_so():
+    from symjax.stages.report_tables import _symbol
+
+    f = {"visual_symbol": 4, "nearest_seen_by_visual": "cube", "visual_symbol_carriers": []}
+    assert _symbol(f, "visual") == "4 (no seen object's; closest: cube)"
+    f["visual_symbol_carriers"] = ["cube"]
+    assert _symbol(f, "visual") == "4 (cube)"
+    del f["visual_symbol_carriers"]  # results made before carriers were recorded
+    assert _symbol(f, "visual") == "4 (cube)"

@@ -166,7 +166,11 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
             "nearest_seen_by_effect",
             "nearest_seen_by_visual",
         )
-        res["fewshot"] = {o: {k: f[k] for k in keys} for o, f in fewshot["fewshot"].items()}
+        carriers = ("effect_symbol_carriers", "visual_symbol_carriers")  # recorded since added
+        res["fewshot"] = {
+            o: {k: f[k] for k in (*keys, *carriers) if k in f}
+            for o, f in fewshot["fewshot"].items()
+        }
         res["visual_vs_effect_pvalues"] = fewshot["visual_vs_effect_pvalues"]
     if cnmp:
         res["cnmp"] = {

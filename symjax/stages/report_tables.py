@@ -173,8 +173,7 @@ def fewshot_table(res: dict, novel: list[str]) -> list[str]:
         nothing = a1.get("visual", {}).get("empty_plans")
         mark = " (planned nothing)" if nothing and nothing == a1["visual"].get("n") else ""
         L.append(
-            f"| {o} | {f['effect_symbol']} ({f['nearest_seen_by_effect']}) | "
-            f"{f['visual_symbol']} ({f['nearest_seen_by_visual']}) | {paper_s} | "
+            f"| {o} | {_symbol(f, 'effect')} | {_symbol(f, 'visual')} | {paper_s} | "
             f"{mean(a1.get('ours'))} / {mean(a1.get('visual'))}{mark}, "
             f"p={p_value(pv.get('task1', {}).get(o))} | "
             f"{mean(a2.get('ours'), 0)} / {mean(a2.get('visual'), 0)}, "
@@ -182,3 +181,11 @@ def fewshot_table(res: dict, novel: list[str]) -> list[str]:
         )
     L.append("")
     return L
+
+
+def _symbol(f: dict, kind: str) -> str:
+    """'z (nearest seen)', or, for a symbol no seen object carries, says so."""
+    z, near = f[f"{kind}_symbol"], f[f"nearest_seen_by_{kind}"]
+    if f.get(f"{kind}_symbol_carriers") == []:
+        return f"{z} (no seen object's; closest: {near})"
+    return f"{z} ({near})"
