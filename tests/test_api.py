@@ -1,5 +1,5 @@
-"""The Python API: `import symjax` stays cheap, and docs/api.md's examples run as written (on a
-debug agent) and say what the stages' code says."""
+"""The Python API: `import symjax` stays cheap, and docs/api.md's examples run as written (on the
+shipped quick agent) and say what the stages' code says."""
 
 import re
 import subprocess
@@ -65,23 +65,25 @@ def test_docs_env_example_runs(capsys):
     assert float(m.group(2)) == pytest.approx(want, abs=0.3)
 
 
+SHIPPED = Path(__file__).resolve().parents[1] / "results" / "quick" / "plan" / "agent"
+
+
 @pytest.fixture(scope="module")
-def agent_dir(debug_run):
-    """The shared debug agent's folder (tests/conftest.py)."""
-    _, root, _, _ = debug_run
-    return root / "t2" / "agent"
+def agent_dir():
+    """The repository's shipped quick agent: the example's default, as a user runs it."""
+    assert (SHIPPED / "effect_net.npz").exists(), "the repository ships results/quick/plan/agent"
+    return SHIPPED
 
 
-@pytest.mark.slow  # the shared debug agent takes minutes to build on a 2-core CPU
-def test_docs_agent_example_runs_on_a_debug_agent(agent_dir, monkeypatch, capsys):
-    monkeypatch.setenv("SYMJAX_AGENT", str(agent_dir))
+def test_docs_agent_example_runs_on_the_shipped_agent(agent_dir, monkeypatch, capsys):
+    monkeypatch.delenv("SYMJAX_AGENT", raising=False)  # the example's own default path
+    monkeypatch.chdir(agent_dir.parents[3])
     run_block(blocks()["agent"])
     out = capsys.readouterr().out
     assert re.search(r"error \d+\.\d\d cm", out) and re.search(r"\b(not )?stacked\b", out)
     assert "final position" in out
 
 
-@pytest.mark.slow
 def test_run_test_is_the_stages_test(agent_dir):
     """The outcome of run_test is what run_task (the stages' code) gives for the same test."""
     import symjax
