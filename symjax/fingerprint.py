@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from symjax.config import Config, differences
+from symjax.io import write_json
 
 NAME = "fingerprint.json"
 # fields that choose what to run or how often to save, not what a result is
@@ -58,10 +59,7 @@ def check(out: str | Path, fp: dict, write: bool = True) -> None:
             )
         return
     if write:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(fp, indent=1, sort_keys=True))
-        tmp.replace(path)
+        write_json(path, fp)
 
 
 def require(out: str | Path, fp: dict) -> None:

@@ -1,6 +1,8 @@
-"""A 1-D mesh of JAX devices (axis "data"): shard a leading batch axis, replicate the rest."""
+"""JAX devices: a 1-D mesh (axis "data") that shards a batch axis, and XLA's on-disk cache."""
 
 from __future__ import annotations
+
+import os
 
 import jax
 import numpy as np
@@ -91,3 +93,19 @@ def to_host(tree):
 def unpad(tree, n: int):
     """The first n rows of every leaf (drops what `shard_batch` padded)."""
     return jax.tree.map(lambda a: a[:n], tree)
+
+
+def use_compilation_cache() -> str | None:
+    """Keeps XLA's compiled programs on disk (JAX's persistent cache), so a second run on the same
+    machine skips the compiles: an MJX rollout's first call on the 2-core CPU drops from 32 s to
+    8 s (tracing is what remains). SYMJAX_XLA_CACHE names the folder; "off" switches it off;
+    a JAX_COMPILATION_CACHE_DIR set by the user wins. Returns the folder used."""
+    where = os.environ.get("SYMJAX_XLA_CACHE", "")
+    if where == "off":
+        return None
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    where = where or os.path.join(base, "symjax", "xla")
+    jax.config.update("jax_compilation_cache_dir", where)
+    return where

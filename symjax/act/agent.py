@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from symjax.config import Config, differences
 from symjax.data.dataset import Dataset
+from symjax.io import write_json
 from symjax.library import EffectLibrary, library_from_symbols
 
 AGENT_FORMAT = 1
@@ -110,9 +110,7 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
         "effect_norm": tr.norm.to_dict(),
         "cnmp_norm": ctl.norm.to_dict(),
     }
-    tmp = out / "agent.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=1, sort_keys=True))
-    os.replace(tmp, out / "agent.json")
+    write_json(out / "agent.json", meta)
     return out
 
 

@@ -25,6 +25,7 @@ from symjax.baselines.dp_schedule import add_noise, alphas_cumprod, ema_decay, e
 from symjax.baselines.dp_windows import gather_windows, lowdim_size, window_indices
 from symjax.config import Config, DiffusionConfig
 from symjax.data.dataset import Dataset
+from symjax.io import write_json
 from symjax.models.crop import crop_depth
 from symjax.models.diffusion import DiffusionPolicyNet
 from symjax.train.data import make_splits
@@ -180,8 +181,8 @@ def train_dp(
     _check_resumable(out, cfg)
     splits = make_splits(ds, cfg.train.test_size, cfg.train.val_fraction, cfg.train.split_seed)
     norm = DPNorm.fit(ds, splits.train)
-    (out / "norm.json").write_text(json.dumps(norm.to_dict()))
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+    write_json(out / "norm.json", norm.to_dict(), indent=None, sort_keys=False)
+    write_json(out / "config.json", cfg.to_dict(), sort_keys=False)
     train = jax.device_put(dp_arrays(ds, splits.train, norm))
     val_data = jax.device_put(dp_arrays(ds, splits.val, norm))
     n, T = train["actions"].shape[:2]

@@ -45,7 +45,7 @@ def measure(agent_dir: str | Path, backend: str = "auto", task: int = 1, obj: st
     import symjax.train.cnmp_loop  # noqa: F401
     import symjax.train.loop  # noqa: F401
     from symjax.act.agent import load_agent
-    from symjax.cli import use_compilation_cache
+    from symjax.sharding import use_compilation_cache
 
     cache = use_compilation_cache()  # as the console script does
     imports = time.perf_counter() - t0

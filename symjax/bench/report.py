@@ -10,6 +10,7 @@ from pathlib import Path
 
 from symjax.bench.collect import bench_collect, bench_dataset, machine_name
 from symjax.config import Config
+from symjax.io import write_json
 
 SECTIONS = ("collect", "train", "plan", "all")
 STAGES = ("collect", "train", "cnmp", "plan", "execute", "total")
@@ -226,8 +227,6 @@ def run_bench(
         res["timing_s"], res["timing_source"] = read_timing(results), str(results)
     res["markdown"] = to_markdown(res)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(res, indent=1, sort_keys=True, default=float))
-    os.replace(tmp, path)
+    write_json(path, res, default=float)
     (out / f"{machine}.md").write_text(res["markdown"] + "\n")
     return res

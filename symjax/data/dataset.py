@@ -7,7 +7,6 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
@@ -15,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from symjax.io import atomic_write, write_json
 from symjax.lock import acquire
 
 SCHEMA_VERSION = 1
@@ -60,37 +60,6 @@ def _jsonable(obj: Any, where: str) -> Any:
         return json.loads(json.dumps(obj, default=default, allow_nan=False))
     except (TypeError, ValueError) as err:
         raise DatasetError(f"{where}: manifest content is not JSON-able: {err}") from err
-
-
-def _fsync_dir(path: Path) -> None:
-    try:  # makes the rename durable; some platforms cannot open directories
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    except OSError:
-        pass
-
-
-def _atomic_write(path: Path, write: Any) -> None:
-    """Calls write(fileobj) on a temp file next to `path`, fsyncs, then renames it over `path`."""
-    fd, tmp = tempfile.mkstemp(prefix=f"{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def _write_json(path: Path, obj: dict) -> None:
-    data = (json.dumps(obj, indent=1, sort_keys=True) + "\n").encode()
-    _atomic_write(path, lambda f: f.write(data))
 
 
 def _check_arrays(
@@ -186,7 +155,7 @@ class DatasetWriter:
             self._manifest = old
         else:
             self._manifest = {**base, "complete": False, "shards": []}
-            _write_json(self._path, self._manifest)
+            write_json(self._path, self._manifest, newline=True)
 
     @property
     def manifest(self) -> dict:
@@ -210,7 +179,7 @@ class DatasetWriter:
         path = self.out_dir / shard_name(index)
         m = self._manifest
         arrays = _check_arrays(arrays, str(path), T=m["T"], K=m["K"], cast=True)
-        _atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
+        atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
         entry = {
             "file": path.name,
             "index": index,
@@ -220,7 +189,7 @@ class DatasetWriter:
         shards = [e for e in m["shards"] if e["index"] != index] + [entry]
         m["shards"] = sorted(shards, key=lambda e: e["index"])
         m["complete"] = False
-        _write_json(self._path, m)
+        write_json(self._path, m, newline=True)
         return entry
 
     def finalize(self, extra: dict) -> dict:
@@ -231,7 +200,7 @@ class DatasetWriter:
             raise DatasetError(f"{self._path}: finalize may not override key(s) {clash}")
         self._manifest.update(extra)
         self._manifest["complete"] = True
-        _write_json(self._path, self._manifest)
+        write_json(self._path, self._manifest, newline=True)
         return self._manifest
 
 

@@ -7,12 +7,15 @@ Each s_a trains its own `ours` network (first seed), library and CNMP, then runs
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
+from symjax.act.agent import build_agent
+from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
+from symjax.io import write_json
+from symjax.train.loop import train_variant
 
 BITS = (4, 5, 6)
 
@@ -27,10 +30,6 @@ def main(
     reuse: dict | None = None,
 ) -> dict:
     """reuse: {s_a: Agent} already trained with this config except s_a (e.g. the main agent)."""
-    from symjax.act.agent import build_agent
-    from symjax.act.run_tasks import object_symbol, run_tests
-    from symjax.train.loop import train_variant
-
     out = Path(out)
     res: dict = {}
     for s_a in bits:
@@ -63,7 +62,7 @@ def main(
         res[str(s_a)] = {"task1_error_cm": errors, "plan_time_ms": float(np.median(times))}
     figure = _figure(res, out)
     summary = {"bit_ablation": res, "figures": [figure] if figure else []}
-    (out / "results.json").write_text(json.dumps(summary, indent=1, sort_keys=True))
+    write_json(out / "results.json", summary)
     return summary
 
 

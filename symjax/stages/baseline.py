@@ -10,12 +10,20 @@ an existing results.json.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
+from symjax.act.run_tasks import tests_progress
+from symjax.baselines.dp_plot import plot_learning_curve, read_metrics
+from symjax.baselines.dp_tasks import n_chunks, run_dp_task
+from symjax.baselines.dp_train import param_counts, train_dp
 from symjax.config import Config
+from symjax.data.dataset import load_dataset
+from symjax.fingerprint import check, fingerprint
+from symjax.io import read_json, write_json
+from symjax.sim.objects import resolve_object
 from symjax.stages import paper
+from symjax.stages.stats import summary
 
 METHOD = "diffusion_policy"
 
@@ -30,15 +38,6 @@ def main(
 ) -> dict:
     """-> results dict (also written to out/results.json). objects: names or MJCF paths added to
     cfg.plan.task_objects."""
-    from symjax.act.run_tasks import tests_progress
-    from symjax.baselines.dp_plot import plot_learning_curve, read_metrics
-    from symjax.baselines.dp_tasks import n_chunks, run_dp_task
-    from symjax.baselines.dp_train import param_counts, train_dp
-    from symjax.data.dataset import load_dataset
-    from symjax.fingerprint import check, fingerprint
-    from symjax.sim.objects import resolve_object
-    from symjax.stages.stats import summary
-
     out = Path(out)
     todo = list(dict.fromkeys(list(cfg.plan.task_objects) + list(objects or [])))
     names = {o: resolve_object(o).name for o in todo}  # unknown objects fail before training
@@ -115,16 +114,13 @@ def main(
             "objects_done": list(t1),
             "detail": detail,
         }
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = out / "results.json.tmp"
-        tmp.write_text(json.dumps(res, indent=1, sort_keys=True))
-        tmp.replace(out / "results.json")
+        write_json(out / "results.json", res)
     return res
 
 
 def _merge(path: Path, cfg: Config, t1: dict, t2: dict) -> dict:
     """The results.json at path (if any) with this run's diffusion_policy entries put in."""
-    res = json.loads(path.read_text()) if path.exists() else {}
+    res = read_json(path, {})
     res.setdefault("schema_version", 1)
     res.setdefault("preset", cfg.preset)
     for key, new in (("task1_error_cm", t1), ("task2_success_pct", t2)):

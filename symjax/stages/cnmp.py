@@ -6,22 +6,26 @@ Stage `cnmp` of `symjax reproduce`, or `symjax cnmp`.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from symjax.act.agent import build_agent
 from symjax.config import Config
+from symjax.fingerprint import check, fingerprint
+from symjax.io import write_json
+from symjax.models.bottleneck import int_to_bits
+from symjax.models.cnmp import gammas_from_symbols
+from symjax.sim.backends import make_engine
+from symjax.sim.recorder import readings
+from symjax.sim.scene import HOME_CTRL, build_scene
+from symjax.train.cnmp_loop import trajectory_error_rad
+from symjax.train.evaluate import symbols
 
 
 def physical_effect_error_cm(cfg: Config, ds, agent, rows: np.ndarray, backend: str) -> float:
     """Run CNMP trajectories for the symbols and start positions of `rows`, on the same initial
     states as the recorded interactions; mean over rows and time of the L1 xyz position gap (cm)."""
-    from symjax.sim.backends import make_engine
-    from symjax.sim.recorder import readings
-    from symjax.sim.scene import HOME_CTRL, build_scene
-    from symjax.train.evaluate import symbols
-
     zo, za = symbols(agent.trained, ds, rows, agent.seed_index)
     errs = []
     for j, name in enumerate(ds.objects):
@@ -55,14 +59,6 @@ def main(
     """Build the agent of seed 0 of the finished `trained` run into out/agent (library, CNMP)
     and measure its controller on n_rows held-out interactions -> (results, agent); writes
     out/cnmp_results.json."""
-    from symjax.act.agent import build_agent
-    from symjax.fingerprint import check, fingerprint
-    from symjax.models.bottleneck import int_to_bits
-    from symjax.models.cnmp import gammas_from_symbols
-    from symjax.sim.scene import HOME_CTRL
-    from symjax.train.cnmp_loop import trajectory_error_rad
-    from symjax.train.evaluate import symbols
-
     out = Path(out)
     check(out, fingerprint(cfg, ("model", "train", "cnmp"), ds.manifest))
     agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
@@ -81,5 +77,5 @@ def main(
         "rows": int(len(test)),
         "preset": cfg.preset,
     }
-    (out / "cnmp_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    write_json(out / "cnmp_results.json", res)
     return res, agent

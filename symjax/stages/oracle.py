@@ -13,10 +13,16 @@ Stage `oracle` of `symjax reproduce` (writes plan/oracle_results.json).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from symjax.act.oracle import IkController, data_library, symbol_table
+from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
+from symjax.io import write_json
+from symjax.sim.scene import build_scene
+from symjax.stages.stats import summary
+from symjax.train.data import make_splits
+from symjax.train.evaluate import symbols
 
 METHODS = ("ik", "oracle")
 
@@ -24,10 +30,6 @@ METHODS = ("ik", "oracle")
 def oracle_agents(cfg: Config, ds, agent) -> dict:
     """{"ik": (library, table), "oracle": (library, table)}: the libraries the two oracle rows plan
     over and what their action symbols stand for."""
-    from symjax.act.oracle import data_library, symbol_table
-    from symjax.train.data import make_splits
-    from symjax.train.evaluate import symbols
-
     t = cfg.train
     rows = make_splits(ds, t.test_size, t.val_fraction, t.split_seed).train
     a = ds.arrays
@@ -49,11 +51,6 @@ def main(
 ) -> dict:
     """The two oracle rows for every task object, on the dataset `ds` the agent was trained on
     -> out/oracle_results.json."""
-    from symjax.act.oracle import IkController
-    from symjax.act.run_tasks import object_symbol, run_tests
-    from symjax.sim.scene import build_scene
-    from symjax.stages.stats import summary
-
     out = Path(out)
     parts = oracle_agents(cfg, ds, agent)
     t1, t2, per_test = {}, {}, {"task1": {}, "task2": {}}
@@ -91,5 +88,5 @@ def main(
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
     }
-    (out / "oracle_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    write_json(out / "oracle_results.json", res)
     return res

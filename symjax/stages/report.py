@@ -3,20 +3,34 @@
 
 from __future__ import annotations
 
-import json
+import shutil
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from symjax.config import Config
-from symjax.stages import paper
+from symjax.io import read_json, write_json
+from symjax.sim.objects import ObjectError, resolve_object
+from symjax.stages import ORDER, do_nothing, paper
+from symjax.stages.figures import learning_curves, planning_chart
+from symjax.stages.report_tables import (
+    fewshot_table,
+    p_value,
+    planning_table,
+    seed_cell,
+    seed_table,
+)
+from symjax.stages.stats import (
+    error_interval,
+    mcnemar_pvalue,
+    paired_t_pvalue,
+    success_interval,
+    t_interval,
+)
 
 CHART = "planning_tables.png"  # Tables II and III as bars, in out/figures/
 CURVES = "learning_curves.png"
-
-
-def _read(path: Path) -> dict | None:
-    return json.loads(path.read_text()) if path.exists() else None
 
 
 def _merge_methods(dest: dict, src: dict | None, key: str) -> None:
@@ -37,8 +51,6 @@ def _per_test(sources: list[dict | None], field: str = "per_test") -> dict:
 
 def _task_pvalues(merged: dict) -> dict:
     """Ours vs Diffusion Policy on matched tests: paired t (Task 1), McNemar (Task 2)."""
-    from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
-
     out = {"task1": {}, "task2": {}}
     for task, test in (("task1", paired_t_pvalue), ("task2", mcnemar_pvalue)):
         for obj, m in merged[task].items():
@@ -53,8 +65,6 @@ def _annotate(tables: dict, per_test: dict, empty: dict) -> None:
     """Put into each summary {mean, std, runs} of tables ({"task1_error_cm" |
     "task2_success_pct": {object: {method: summary}}}) its 95 % interval over the tests (n, ci95)
     and, where the stage recorded it, how many tests had an empty plan (empty_plans)."""
-    from symjax.stages.stats import error_interval, success_interval
-
     for task, key, interval in (
         ("task1", "task1_error_cm", error_interval),
         ("task2", "task2_success_pct", success_interval),
@@ -72,8 +82,6 @@ def _annotate(tables: dict, per_test: dict, empty: dict) -> None:
 def _seed_interval(d: dict) -> dict:
     """Table I's summary with n (seeds) and, from two seeds on, a Student-t interval over them
     (the stage keeps no per-sample errors)."""
-    from symjax.stages.stats import t_interval
-
     ci = t_interval(d["runs"])
     return d | {"n": len(d["runs"])} | ({"ci95": list(ci)} if ci else {})
 
@@ -81,9 +89,6 @@ def _seed_interval(d: dict) -> dict:
 def _do_nothing(cfg: Config, objects: list[str]) -> dict:
     """The do-nothing summaries of the objects that resolve to a scene (an object given as an
     MJCF path is known here only by its name, so it has no do-nothing row)."""
-    from symjax.sim.objects import ObjectError, resolve_object
-    from symjax.stages.do_nothing import main
-
     known = []
     for o in objects:
         try:
@@ -91,13 +96,11 @@ def _do_nothing(cfg: Config, objects: list[str]) -> dict:
             known.append(o)
         except ObjectError:
             pass
-    res = main(cfg, known) if known else {}
+    res = do_nothing.main(cfg, known) if known else {}
     return {k: res[k] for k in ("task1_error_cm", "task2_success_pct")} if res else {}
 
 
 def _device() -> str:
-    import jax
-
     d = jax.devices()[0]
     return f"{d.platform}:{getattr(d, 'device_kind', '')}".rstrip(":")
 
@@ -106,17 +109,15 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     """Write out/results.json, out/report.md and out/figures/; return the results. device: where
     the stages ran, when not all on this process's JAX device (runs assembled from several
     machines)."""
-    from symjax.stages.reproduce import _write_json, copy_figures
-
     out = Path(out)
-    train = _read(out / "train" / "results.json")
-    cnmp = _read(out / "plan" / "cnmp_results.json")
-    tasks = _read(out / "plan" / "results.json")
-    fewshot = _read(out / "plan" / "fewshot_results.json")
-    dp = _read(out / "baseline" / "results.json")
-    ablation = _read(out / "ablation" / "results.json")
-    oracle = _read(out / "plan" / "oracle_results.json")
-    stages = _read(out / "stages.json") or {}
+    train = read_json(out / "train" / "results.json")
+    cnmp = read_json(out / "plan" / "cnmp_results.json")
+    tasks = read_json(out / "plan" / "results.json")
+    fewshot = read_json(out / "plan" / "fewshot_results.json")
+    dp = read_json(out / "baseline" / "results.json")
+    ablation = read_json(out / "ablation" / "results.json")
+    oracle = read_json(out / "plan" / "oracle_results.json")
+    stages = read_json(out / "stages.json") or {}
 
     res: dict = {
         "schema_version": 1,
@@ -176,9 +177,7 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
         res["planner"] = {
             k: tasks["planner"][k] for k in ("median_ms", "p95_ms", "expansions_median")
         }
-    from symjax.stages.reproduce import STAGES
-
-    timing = {n: stages[n]["seconds"] for n in STAGES if stages.get(n, {}).get("done")}
+    timing = {n: stages[n]["seconds"] for n in ORDER if stages.get(n, {}).get("done")}
     if "tasks" in stages:
         timing["plan"] = stages["tasks"]["plan_s"]
         timing["execute"] = stages["tasks"]["tasks_s"] - stages["tasks"]["plan_s"]
@@ -188,15 +187,26 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     figures = copy_figures(out)
     res["figures"] = figures + _report_figures(res, out, objects)
     res["videos"] = (stages.get("videos") or {}).get("videos", [])
-    _write_json(out / "results.json", res)
+    write_json(out / "results.json", res)
     (out / "report.md").write_text(render_report(res, train, cnmp, fewshot))
     return res
 
 
+def copy_figures(out: Path) -> list[str]:
+    """Every stage's PNGs into out/figures/ (prefixed by the stage when two share a name)."""
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    names = []
+    for sub in ("train", "plan", "baseline", "ablation"):
+        for png in sorted((out / sub).rglob("*.png")):
+            name = png.name if png.name not in names else f"{sub}_{png.name}"
+            shutil.copyfile(png, figs / name)
+            names.append(name)
+    return names
+
+
 def _report_figures(res: dict, out: Path, objects: list[str]) -> list[str]:
     """The report's own figures in out/figures/: the Tables II/III chart, the learning curves."""
-    from symjax.stages.figures import learning_curves, planning_chart
-
     try:
         made = [
             planning_chart(res, objects, out / "figures" / CHART),
@@ -218,14 +228,6 @@ FIGURE_NOTES = {
 
 def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dict | None) -> str:
     """The paper's tables with the paper's numbers beside ours (markdown)."""
-    from symjax.stages.report_tables import (
-        fewshot_table,
-        p_value,
-        planning_table,
-        seed_cell,
-        seed_table,
-    )
-
     L = [
         f"# symjax reproduction — preset `{res['preset']}`",
         "",

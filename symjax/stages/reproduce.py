@@ -19,28 +19,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import shutil
 import time
 from pathlib import Path
 
 from symjax.config import Config, differences
+from symjax.io import read_json, write_json
+from symjax.sim.backends import resolve_backend
+from symjax.stages.registry import STAGES
+from symjax.stages.report import assemble
+from symjax.stages.run import Run, StageError
 
-STAGES = (
-    "collect", "train", "cnmp", "tasks", "oracle", "fewshot", "baseline", "ablation", "videos",
-)  # fmt: skip
-
-
-class StageError(RuntimeError):
-    """A stage that cannot run (e.g. an earlier stage's output is missing)."""
-
-
-def _write_json(path: Path, obj) -> None:
-    """Atomic: a half-written file never replaces a good one."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True))
-    os.replace(tmp, path)
-
+__all__ = ["STAGES", "StageError", "reproduce"]
 
 # config fields that say how a run is executed, not what it computes
 _EXECUTION_ONLY = ("devices",)
@@ -51,8 +40,8 @@ def _check_config(cfg: Config, out: Path) -> None:
     that only say how it runs); record the resolved config there otherwise."""
     path = out / "config.json"
     new = cfg.to_dict()
-    if path.exists():
-        old = json.loads(path.read_text())
+    old = read_json(path)
+    if old is not None:
         if old.get("collect", {}).get("backend") == "auto":  # written before it was resolved
             old["collect"]["backend"] = new["collect"]["backend"]
         diff = [d for d in differences(old, new) if d not in _EXECUTION_ONLY]
@@ -64,7 +53,7 @@ def _check_config(cfg: Config, out: Path) -> None:
                 f"{out} holds a run with {first} = {json.dumps(a)}, this call asks for "
                 f"{json.dumps(b)}{more}; use another --out or the run's preset and overrides"
             )
-    _write_json(path, new)
+    write_json(path, new)
 
 
 def _field(d: dict, dotted: str):
@@ -73,130 +62,39 @@ def _field(d: dict, dotted: str):
     return d
 
 
-class Runner:
-    """Runs the stages of one reproduction in order, skipping those recorded as done. Stages after
-    `cnmp` load the run's agent (plan/agent); none of them trains it again."""
+def _missing_data(run: Run, state: dict, name: str) -> StageError:
+    done = state.get("collect", {}).get("done")
+    return StageError(
+        f"stage {name} needs the dataset {run.data}, which is missing"
+        + (
+            " although stages.json marks collect done (a folder of committed "
+            "results holds no data): reproduce into another --out"
+            if done
+            else ": run the collect stage first"
+        )
+    )
 
-    def __init__(self, cfg: Config, out: Path, backend: str, progress: bool):
-        self.cfg, self.out, self.backend, self.progress = cfg, out, backend, progress
-        self.state_path = out / "stages.json"
-        self.state = json.loads(self.state_path.read_text()) if self.state_path.exists() else {}
-        self._agent = self._ds = None
 
-    @property
-    def data(self) -> Path:
-        return self.out / "data"
-
-    def dataset(self):
-        if self._ds is None:
-            from symjax.data.dataset import load_dataset
-
-            self._ds = load_dataset(self.data)
-        return self._ds
-
-    def agent(self):
-        if self._agent is None:
-            from symjax.act.agent import AgentError, load_agent
-
-            try:
-                self._agent = load_agent(self.out / "plan" / "agent", self.cfg)
-            except AgentError as exc:
-                raise StageError(f"{exc} (stage cnmp builds it)") from None
-        return self._agent
-
-    def run(self, stages) -> None:
-        for name in stages:
-            if self.state.get(name, {}).get("done"):
-                print(f"[reproduce] {name}: done earlier ({self.state[name]['seconds']:.0f} s)")
-                continue
-            if name != "collect" and not (self.data / "manifest.json").exists():
-                done = self.state.get("collect", {}).get("done")
-                raise StageError(
-                    f"stage {name} needs the dataset {self.data}, which is missing"
-                    + (
-                        " although stages.json marks collect done (a folder of committed "
-                        "results holds no data): reproduce into another --out"
-                        if done
-                        else ": run the collect stage first"
-                    )
-                )
-            print(f"[reproduce] {name} ...", flush=True)
-            t0 = time.perf_counter()
-            extra = getattr(self, f"stage_{name}")() or {}
-            self.state[name] = {"done": True, "seconds": time.perf_counter() - t0, **extra}
-            _write_json(self.state_path, self.state)
-            print(f"[reproduce] {name}: {self.state[name]['seconds']:.0f} s", flush=True)
-
-    def stage_collect(self):
-        from symjax.data.collect import collect
-
-        collect(self.cfg, self.data, progress=self.progress)
-
-    def stage_train(self):
-        from symjax.stages.table1 import main
-
-        main(self.cfg, self.data, self.out / "train", progress=self.progress)
-
-    def stage_cnmp(self):
-        from symjax.stages.cnmp import main
-        from symjax.train.loop import TrainingError, train_variant
-
-        c, ds = self.cfg, self.dataset()
-        try:
-            trained = train_variant(
-                c, ds, "ours", self.out / "train" / "ours", seeds=c.train.seeds, load_only=True
-            )
-        except TrainingError as exc:
-            raise StageError(str(exc)) from None
-        _, self._agent = main(c, ds, trained, self.out / "plan", self.backend, self.progress)
-
-    def stage_tasks(self):
-        from symjax.stages.table2 import main
-
+def run_stages(run: Run, names: list[str]) -> None:
+    """The stages `names` in order, skipping those stages.json marks done; each finished one is
+    recorded there with its wall time. Stages after `cnmp` load the run's agent (plan/agent);
+    none of them trains it again."""
+    state_path = run.out / "stages.json"
+    state = run.read_json(state_path, {})
+    for name in names:
+        stage = STAGES[name]
+        if state.get(name, {}).get("done"):
+            print(f"[reproduce] {name}: done earlier ({state[name]['seconds']:.0f} s)")
+            continue
+        if stage.needs_data and not (run.data / "manifest.json").exists():
+            raise _missing_data(run, state, name)
+        print(f"[reproduce] {name} ...", flush=True)
         t0 = time.perf_counter()
-        res = main(self.cfg, self.agent(), self.out / "plan", self.backend, self.progress)
-        return {"plan_s": res["planner"]["total_s"], "tasks_s": time.perf_counter() - t0}
-
-    def stage_oracle(self):
-        from symjax.stages.oracle import main
-
-        main(self.cfg, self.dataset(), self.agent(), self.out / "plan", self.backend, self.progress)
-
-    def stage_fewshot(self):
-        from symjax.stages.table3 import main
-
-        main(self.cfg, self.agent(), self.out / "plan", self.backend, progress=self.progress)
-
-    def stage_baseline(self):
-        from symjax.stages.baseline import main
-
-        main(
-            self.cfg,
-            self.data,
-            self.out / "baseline",
-            objects=list(self.cfg.plan.novel_objects),
-            backend=self.backend,
-            progress=self.progress,
-        )
-
-    def stage_ablation(self):
-        from symjax.stages.ablation import main
-
-        main(
-            self.cfg,
-            self.dataset(),
-            self.out / "ablation",
-            self.backend,
-            progress=self.progress,
-            reuse={self.cfg.model.s_a: self.agent()},
-        )
-
-    def stage_videos(self):
-        from symjax.render import render_videos
-
-        objs = ["cube"] if "cube" in self.cfg.plan.task_objects else self.cfg.plan.task_objects[:1]
-        paths = render_videos(self.cfg, self.agent(), objs, (1, 2), 1, self.out)
-        return {"videos": [str(Path(p).relative_to(self.out)) for p in paths]}
+        res = stage.run(run)
+        seconds = time.perf_counter() - t0
+        state[name] = {"done": True, "seconds": seconds, **stage.record(res, seconds)}
+        run.write_json(state_path, state)
+        print(f"[reproduce] {name}: {state[name]['seconds']:.0f} s", flush=True)
 
 
 def reproduce(
@@ -208,9 +106,6 @@ def reproduce(
 ) -> dict:
     """Run `stages` (default: all, in order) into out/, then assemble results.json and
     report.md from every finished stage. -> the assembled results."""
-    from symjax.sim.backends import resolve_backend
-    from symjax.stages.report import assemble
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     stages = list(stages or STAGES)
@@ -221,20 +116,7 @@ def reproduce(
     cfg = dataclasses.replace(cfg, collect=dataclasses.replace(cfg.collect, backend=backend))
     _check_config(cfg, out)
     t0 = time.perf_counter()
-    Runner(cfg, out, backend, progress).run([s for s in STAGES if s in stages])
+    run_stages(Run.at(cfg, out, progress), [s for s in STAGES if s in stages])
     results = assemble(cfg, out)
     print(f"[reproduce] report: {out / 'report.md'} ({time.perf_counter() - t0:.0f} s this call)")
     return results
-
-
-def copy_figures(out: Path) -> list[str]:
-    """Every stage's PNGs into out/figures/ (prefixed by the stage when two share a name)."""
-    figs = out / "figures"
-    figs.mkdir(exist_ok=True)
-    names = []
-    for sub in ("train", "plan", "baseline", "ablation"):
-        for png in sorted((out / sub).rglob("*.png")):
-            name = png.name if png.name not in names else f"{sub}_{png.name}"
-            shutil.copyfile(png, figs / name)
-            names.append(name)
-    return names

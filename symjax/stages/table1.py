@@ -7,21 +7,25 @@ Paper: ours 1.70 +- 0.036, single-stage 1.77 +- 0.041, fully-connected 1.82 +- 0
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from symjax.config import Config
 from symjax.data.dataset import load_dataset
 from symjax.fingerprint import check, fingerprint
+from symjax.io import read_json, write_json
+from symjax.library import decode_all
+from symjax.models.bottleneck import bits_to_int
+from symjax.stages.figures import distinct_colours
 from symjax.stages.paper import EFFECT_ERROR_CM
+from symjax.train.evaluate import effect_errors_cm, seed_report, symbol_stats
+from symjax.train.loop import train_variant
 
 
 def summarise(errors: dict[str, np.ndarray]) -> tuple[dict, dict]:
     """effect_error_cm and effect_error_pvalues of results.json."""
-    from scipy import stats
-
     table = {
         v: {
             "mean": float(e.mean()),
@@ -45,10 +49,6 @@ def learned_effects_figure(tr, ds, out: Path, obj: str = "cube") -> list[str]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from symjax.library import decode_all
-    from symjax.models.bottleneck import bits_to_int
-    from symjax.stages.figures import distinct_colours
 
     if obj not in ds.objects:
         return []
@@ -93,9 +93,6 @@ def main(
 ) -> dict:
     """Train (or resume) every variant on `data`, evaluate on the held-out split, write
     out/results.json (effect_error_cm, effect_error_pvalues, symbols) and out/figures/."""
-    from symjax.train.evaluate import effect_errors_cm, seed_report, symbol_stats
-    from symjax.train.loop import train_variant
-
     out = Path(out)
     ds = load_dataset(data)
     check(out, fingerprint(cfg, ("model", "train"), ds.manifest))
@@ -109,23 +106,18 @@ def main(
         sym[v] = symbol_stats(tr, ds, tr.splits.test)
         per_seed[v] = seed_report(tr, ds, tr.splits.test)
     for v in variants:  # per variant, so runs of single variants (parallel calls) merge
-        (out / v / "effect_errors.json").write_text(
-            json.dumps(
-                {
-                    "runs": errors[v].tolist(),
-                    "symbols": sym[v],
-                    "per_seed": per_seed[v],
-                    "seeds": list(seeds),
-                }
-            )
-        )
+        record = {
+            "runs": errors[v].tolist(),
+            "symbols": sym[v],
+            "per_seed": per_seed[v],
+            "seeds": list(seeds),
+        }
+        write_json(out / v / "effect_errors.json", record, indent=None, sort_keys=False)
     for other in cfg.train.variants:  # variants finished earlier in this directory
-        path = out / other / "effect_errors.json"
-        if other not in errors and path.exists():
-            d = json.loads(path.read_text())
-            if d["seeds"] == list(seeds):
-                errors[other], sym[other] = np.asarray(d["runs"]), d["symbols"]
-                per_seed[other] = d.get("per_seed", [])
+        d = None if other in errors else read_json(out / other / "effect_errors.json")
+        if d is not None and d["seeds"] == list(seeds):
+            errors[other], sym[other] = np.asarray(d["runs"]), d["symbols"]
+            per_seed[other] = d.get("per_seed", [])
     table, pvalues = summarise(errors)
     if "ours" in trained:
         try:
@@ -145,7 +137,7 @@ def main(
         "test_rows": int(len(trained[variants[0]].splits.test)),
         "seeds": list(trained[variants[0]].seeds),
     }
-    (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    write_json(out / "results.json", res)
     return res
 
 

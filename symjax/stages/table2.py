@@ -9,14 +9,16 @@ Task 2 success cube 55, block_x 40, block_y 45, block_z 70 %.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
+from symjax.io import write_json
 from symjax.stages import paper
 from symjax.stages.paper import table
+from symjax.stages.stats import summary
 
 
 def main(
@@ -24,9 +26,6 @@ def main(
 ) -> dict:
     """Tasks 1 and 2 on every task object with the loaded `agent` -> out/results.json
     (`progress`: a bar over each object's tests)."""
-    from symjax.act.run_tasks import object_symbol, run_tests
-    from symjax.stages.stats import summary
-
     out = Path(out)
     t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
     empty = {"task1": {}, "task2": {}}  # per object and run: tests whose plan was empty
@@ -73,5 +72,5 @@ def main(
             "total_s": float(np.sum(plan_ms) / 1000),
         },
     }
-    (out / "results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    write_json(out / "results.json", res)
     return res

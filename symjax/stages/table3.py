@@ -10,13 +10,23 @@ t_block -> block_x, the encoder torus -> ball and t_block -> block_y.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from symjax.act.run_tasks import run_tests
 from symjax.config import Config
+from symjax.fewshot import categorise
+from symjax.io import write_json
+from symjax.sim.objects import resolve_object
 from symjax.stages import paper
+from symjax.stages.stats import (
+    error_interval,
+    mcnemar_pvalue,
+    paired_t_pvalue,
+    success_interval,
+    summary,
+)
 
 
 def main(
@@ -29,17 +39,6 @@ def main(
 ) -> dict:
     """Categorise every novel object and run both tasks with each symbol -> fewshot_results.json
     (`progress`: a bar over each object's tests)."""
-    from symjax.act.run_tasks import run_tests
-    from symjax.fewshot import categorise
-    from symjax.sim.objects import resolve_object
-    from symjax.stages.stats import (
-        error_interval,
-        mcnemar_pvalue,
-        paired_t_pvalue,
-        success_interval,
-        summary,
-    )
-
     out = Path(out)
     objects = list(objects or cfg.plan.novel_objects)
     names = [resolve_object(o).name for o in objects]  # unknown objects fail before any work
@@ -95,7 +94,7 @@ def main(
         "figures": [figure] if figure else [],
     }
     out.mkdir(parents=True, exist_ok=True)
-    (out / "fewshot_results.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    write_json(out / "fewshot_results.json", res)
     return res
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 from pathlib import Path
 
 import jax
@@ -15,6 +14,7 @@ from flax import nnx
 
 from symjax.config import Config
 from symjax.data.norm import ACTION_FLOOR, mean_std
+from symjax.io import write_json
 from symjax.models.bottleneck import int_to_bits
 from symjax.models.cnmp import (
     CNMP,
@@ -193,8 +193,8 @@ def train_cnmp(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     norm = TrajNorm.fit(actions)
-    (out / "norm.json").write_text(json.dumps(norm.to_dict()))
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+    write_json(out / "norm.json", norm.to_dict(), indent=None, sort_keys=False)
+    write_json(out / "config.json", cfg.to_dict(), sort_keys=False)
     mesh = make_mesh(cfg.devices)  # one device: replicate and the constraints are no-ops
     data = replicate(jax.device_put({"trajs": norm.standardise(actions), "gammas": gammas}), mesh)
     n, T = actions.shape[:2]

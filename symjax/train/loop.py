@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 from pathlib import Path
 
 import jax
@@ -15,6 +14,7 @@ from flax import nnx
 
 from symjax.config import Config
 from symjax.data.dataset import Dataset
+from symjax.io import write_json
 from symjax.models.effect_net import EffectNet
 from symjax.sharding import make_mesh, replicate
 from symjax.train.data import Norm, Splits, make_splits, model_inputs
@@ -161,10 +161,9 @@ def train_variant(
     out.mkdir(parents=True, exist_ok=True)
     splits = make_splits(ds, cfg.train.test_size, cfg.train.val_fraction, cfg.train.split_seed)
     norm = Norm.fit(ds.arrays["effects"][splits.train], ds.arrays["actions"][splits.train])
-    (out / "norm.json").write_text(json.dumps(norm.to_dict()))
-    (out / "splits.json").write_text(
-        json.dumps({k: v.tolist() for k, v in dataclasses.asdict(splits).items()})
-    )
+    write_json(out / "norm.json", norm.to_dict(), indent=None, sort_keys=False)
+    split_rows = {k: v.tolist() for k, v in dataclasses.asdict(splits).items()}
+    write_json(out / "splits.json", split_rows, indent=None, sort_keys=False)
     mesh = make_mesh(cfg.devices)  # one device: replicate and the constraints are no-ops
     train = replicate(jax.device_put(model_inputs(ds, splits.train, norm)), mesh)
     val = replicate(jax.device_put(model_inputs(ds, splits.val, norm)), mesh)
