@@ -174,7 +174,13 @@ def fewshot(args, cfg: Config) -> None:
         print(f"  z_o={z}: effect error {err:.3f} (position {cm:.2f} cm)  seen: {carriers}")
     print(
         f"effect symbol {res['effect_symbol']} (nearest seen: {res['nearest_seen_by_effect']}); "
-        f"visual symbol {res['visual_symbol']} (nearest seen: {res['nearest_seen_by_visual']})"
+        f"visual symbol {res['visual_symbol']} ("
+        + (
+            f"nearest seen: {res['nearest_seen_by_visual']}"
+            if res["visual_symbol_carriers"]
+            else f"no seen object carries it; closest look: {res['nearest_seen_by_visual']}"
+        )
+        + ")"
     )
 
 
