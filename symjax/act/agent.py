@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import jax
@@ -18,6 +17,7 @@ from jax.extend.core import Var
 
 from symjax.config import Config, differences, from_dict
 from symjax.data.dataset import Dataset, load_dataset
+from symjax.io import write_json
 from symjax.library import EffectLibrary, library_from_symbols
 from symjax.models.bottleneck import int_to_bits
 from symjax.models.cnmp import CNMP, gammas_from_symbols
@@ -119,9 +119,7 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
         "effect_norm": tr.norm.to_dict(),
         "cnmp_norm": ctl.norm.to_dict(),
     }
-    tmp = out / "agent.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=1, sort_keys=True))
-    os.replace(tmp, out / "agent.json")
+    write_json(out / "agent.json", meta)
     return out
 
 

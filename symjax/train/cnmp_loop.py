@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import json
 from pathlib import Path
 
 import jax
@@ -13,6 +12,7 @@ import optax
 from flax import nnx
 
 from symjax.config import Config
+from symjax.io import write_json
 from symjax.models.cnmp import CNMP, N_JOINTS
 from symjax.sharding import make_mesh, replicate
 from symjax.train.cnmp_step import make_epoch_fn, make_step_fn, random_batches
@@ -96,8 +96,8 @@ def train_cnmp(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     norm = TrajNorm.fit(actions)
-    (out / "norm.json").write_text(json.dumps(norm.to_dict()))
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+    write_json(out / "norm.json", norm.to_dict(), indent=None, sort_keys=False)
+    write_json(out / "config.json", cfg.to_dict(), sort_keys=False)
     mesh = make_mesh(cfg.devices)  # one device: replicate and the constraints are no-ops
     data = replicate(jax.device_put({"trajs": norm.standardise(actions), "gammas": gammas}), mesh)
     n, T = actions.shape[:2]
