@@ -85,7 +85,7 @@ def test_mjx_warp_and_c_agree_on_a_push_and_a_grasp(sim_cfg):
 def test_warp_overflow_bits_refuse_the_batch_and_iteration_limits_do_not():
     """A world that overflowed a MuJoCo Warp buffer lost contacts: the batch is refused, naming
     the buffer; reaching the solver's iteration limits (bits 9, 10) is normal."""
-    from symjax.sim.backends import BackendError, _check_overflow
+    from symjax.sim.engine_mjx import BackendError, _check_overflow
 
     _check_overflow(np.array([0, 1 << 9, (1 << 9) | (1 << 10)], np.int32))
     with pytest.raises(BackendError, match=r"convex collision calls \(naccdmax\).* 1 of 3 worlds"):
