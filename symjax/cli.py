@@ -13,7 +13,7 @@ import tyro
 
 from symjax.act.agent import AgentError, read_agent_config
 from symjax.cli_args import build_parser
-from symjax.config import Config, get_config
+from symjax.config import PRESETS, Config, get_config
 from symjax.io import write_json
 from symjax.lock import hold
 
@@ -72,10 +72,11 @@ def _lock(args):
 def _preset_named(argv: list[str]) -> str:
     """The --preset of a command line, before parsing (so that --help shows its defaults)."""
     for i, a in enumerate(argv):
-        if a.startswith("--preset="):
-            return a.split("=", 1)[1] if a.split("=", 1)[1] in ("debug", "paper") else "quick"
-        if a == "--preset" and i + 1 < len(argv) and argv[i + 1] in ("debug", "paper"):
-            return argv[i + 1]
+        name = a.split("=", 1)[1] if a.startswith("--preset=") else None
+        if a == "--preset" and i + 1 < len(argv):
+            name = argv[i + 1]
+        if name in PRESETS:
+            return name
     return "quick"
 
 

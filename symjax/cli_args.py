@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from symjax.cli_help import overrides_help
-from symjax.config import get_config
+from symjax.config import PRESETS, get_config
 from symjax.stages import ORDER
 
 Flag = tuple[tuple[str, ...], dict]
@@ -103,7 +103,7 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
 def _common(sp: argparse.ArgumentParser, out_default: str, helptext: str) -> None:
     sp.formatter_class = argparse.RawDescriptionHelpFormatter
     sp.epilog = "\n\n".join(x for x in (sp.epilog, helptext) if x)
-    sp.add_argument("--preset", default=None, choices=["debug", "quick", "paper"], help=PRESET_HELP)
+    sp.add_argument("--preset", default=None, choices=list(PRESETS), help=PRESET_HELP)
     where = out_default.format(preset="<preset>")
     sp.add_argument("--out", default=None, help=f"output directory (default: {where})")
     sp.set_defaults(out_template=out_default)
