@@ -23,7 +23,7 @@ from symjax.fingerprint import check, fingerprint
 from symjax.io import read_json, write_json
 from symjax.sim.objects import resolve_object
 from symjax.stages import paper
-from symjax.stages.stats import summary
+from symjax.stages.results import TaskTable
 
 METHOD = "diffusion_policy"
 
@@ -62,12 +62,13 @@ def main(
         "parameters": param_counts(policy.params),
         "learning_curve": curve,
     }
-    t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
+    previous = read_json(out / "results.json", {})  # a run of other objects is kept
+    table, detail, done = TaskTable.from_json(previous), {}, []
     timing = {"train": t_train}
     res: dict = {}
     for obj in todo:
         t_obj = time.perf_counter()
-        err, succ, errs, succs = [], [], [], []
+        errs, succs = [], []
         n = cfg.plan.tests_per_object
         with tests_progress(progress, cfg.plan.runs * 2 * n, f"dp tests {names[obj]}"):
             for run in range(cfg.plan.runs):
@@ -75,10 +76,8 @@ def main(
                     run_dp_task(cfg, task, obj, policy, n, seed=run, backend=backend)
                     for task in (1, 2)
                 )
-                err.append(float(r1["errors_cm"].mean()))
-                succ.append(100.0 * float(r2["success"].mean()))
-                errs.append(r1["errors_cm"].round(3).tolist())
-                succs.append(r2["success"].tolist())
+                errs.append(r1["errors_cm"])
+                succs.append(r2["success"])
                 if run == 0:
                     detail[names[obj]] = {
                         "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
@@ -86,14 +85,12 @@ def main(
                         "task2_success": r2["success"].tolist(),
                         "task2_executions": r2["executions"].tolist(),
                     }
-        t1[names[obj]] = {METHOD: summary(err)}
-        t2[names[obj]] = {METHOD: summary(succ)}
-        per_test["task1"][names[obj]] = {METHOD: errs}  # [runs][tests], for paired tests
-        per_test["task2"][names[obj]] = {METHOD: succs}
+        # [runs][tests], for the intervals and the paired tests against ours
+        table.add(names[obj], METHOD, {"task1_errors_cm": errs, "task2_success": succs})
+        done.append(names[obj])
         timing[names[obj]] = time.perf_counter() - t_obj
         # written after every object: a run cut short keeps the objects it finished
-        res = _merge(out / "results.json", cfg, t1, t2)
-        res["per_test"] = per_test
+        res = previous | {"schema_version": 1, "preset": cfg.preset} | table.to_json()
         res["diffusion_policy"] = {
             "paper": {
                 "task1_error_cm": paper.TASK1_CM[METHOD],
@@ -111,20 +108,8 @@ def main(
             },
             "sampler": f"{cfg.dp.sampler} x {cfg.dp.inference_steps}",
             "timing_s": timing | {"tasks": time.perf_counter() - t0 - t_train},
-            "objects_done": list(t1),
+            "objects_done": done,
             "detail": detail,
         }
         write_json(out / "results.json", res)
-    return res
-
-
-def _merge(path: Path, cfg: Config, t1: dict, t2: dict) -> dict:
-    """The results.json at path (if any) with this run's diffusion_policy entries put in."""
-    res = read_json(path, {})
-    res.setdefault("schema_version", 1)
-    res.setdefault("preset", cfg.preset)
-    for key, new in (("task1_error_cm", t1), ("task2_success_pct", t2)):
-        table = res.setdefault(key, {})
-        for obj, entry in new.items():
-            table.setdefault(obj, {}).update(entry)
     return res

@@ -20,7 +20,7 @@ from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
 from symjax.io import write_json
 from symjax.sim.scene import build_scene
-from symjax.stages.stats import summary
+from symjax.stages.results import TaskTable
 from symjax.train.data import make_splits
 from symjax.train.evaluate import symbols
 
@@ -53,8 +53,7 @@ def main(
     -> out/oracle_results.json."""
     out = Path(out)
     parts = oracle_agents(cfg, ds, agent)
-    t1, t2, per_test = {}, {}, {"task1": {}, "task2": {}}
-    empty = {"task1": {}, "task2": {}}  # per object, method and run: tests whose plan was empty
+    results = TaskTable()
     for obj in cfg.plan.task_objects:
         half = build_scene(obj).half_extent
         visual = object_symbol(agent.trained, obj, cfg)
@@ -65,26 +64,18 @@ def main(
             runs["oracle"] = (ds.objects.index(obj), lib, IkController(table, half, cfg.sim))
         for method, (z_o, lib, ctl) in runs.items():
             r = run_tests(cfg, obj, z_o, lib, ctl, backend, progress=progress)
-            t1.setdefault(obj, {})[method] = summary(r["task1_errors_cm"].mean(axis=1))
-            t2.setdefault(obj, {})[method] = summary(100.0 * r["task2_success"].mean(axis=1))
-            per_test["task1"].setdefault(obj, {})[method] = r["task1_errors_cm"].round(3).tolist()
-            per_test["task2"].setdefault(obj, {})[method] = r["task2_success"].tolist()
-            for task in empty:
-                n_empty = (r[f"{task}_steps"] == 0).sum(axis=1).tolist()
-                empty[task].setdefault(obj, {})[method] = n_empty
+            results.add(obj, method, r)
             if progress:
+                e1 = results.tables["task1_error_cm"][obj][method]["mean"]
+                s2 = results.tables["task2_success_pct"][obj][method]["mean"]
                 print(
-                    f"[oracle] {obj:<8} {method:<7} task 1 {t1[obj][method]['mean']:6.2f} cm  "
-                    f"task 2 {t2[obj][method]['mean']:5.1f} %",
+                    f"[oracle] {obj:<8} {method:<7} task 1 {e1:6.2f} cm  task 2 {s2:5.1f} %",
                     flush=True,
                 )
     res = {
         "preset": cfg.preset,
         "methods": list(METHODS),
-        "task1_error_cm": t1,
-        "task2_success_pct": t2,
-        "per_test": per_test,
-        "empty_plans": empty,
+        **results.to_json(),
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
     }

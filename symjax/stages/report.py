@@ -21,62 +21,23 @@ from symjax.stages.report_tables import (
     seed_cell,
     seed_table,
 )
-from symjax.stages.stats import (
-    error_interval,
-    mcnemar_pvalue,
-    paired_t_pvalue,
-    success_interval,
-    t_interval,
-)
+from symjax.stages.results import TABLE_KEYS, TaskTable
+from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue, t_interval
 
 CHART = "planning_tables.png"  # Tables II and III as bars, in out/figures/
 CURVES = "learning_curves.png"
 
 
-def _merge_methods(dest: dict, src: dict | None, key: str) -> None:
-    for obj, methods in ((src or {}).get(key) or {}).items():
-        dest.setdefault(obj, {}).update(methods)
-
-
-def _per_test(sources: list[dict | None], field: str = "per_test") -> dict:
-    """{"task1" | "task2": {object: {method: values}}} of the stages' `field` (per_test:
-    [runs][tests] values; empty_plans: [runs] counts), merged over the stages."""
-    merged: dict = {"task1": {}, "task2": {}}
-    for src in sources:
-        for task in merged:
-            for obj, methods in ((src or {}).get(field, {}).get(task) or {}).items():
-                merged[task].setdefault(obj, {}).update(methods)
-    return merged
-
-
-def _task_pvalues(merged: dict) -> dict:
+def _task_pvalues(per_test: dict) -> dict:
     """Ours vs Diffusion Policy on matched tests: paired t (Task 1), McNemar (Task 2)."""
     out = {"task1": {}, "task2": {}}
     for task, test in (("task1", paired_t_pvalue), ("task2", mcnemar_pvalue)):
-        for obj, m in merged[task].items():
+        for obj, m in per_test[task].items():
             if "ours" in m and "diffusion_policy" in m:
                 a, b = np.ravel(m["ours"]), np.ravel(m["diffusion_policy"])
                 if a.shape == b.shape:
                     out[task][obj] = test(a, b)
     return {k: v for k, v in out.items() if v}
-
-
-def _annotate(tables: dict, per_test: dict, empty: dict) -> None:
-    """Put into each summary {mean, std, runs} of tables ({"task1_error_cm" |
-    "task2_success_pct": {object: {method: summary}}}) its 95 % interval over the tests (n, ci95)
-    and, where the stage recorded it, how many tests had an empty plan (empty_plans)."""
-    for task, key, interval in (
-        ("task1", "task1_error_cm", error_interval),
-        ("task2", "task2_success_pct", success_interval),
-    ):
-        for obj, methods in tables.get(key, {}).items():
-            for m, d in methods.items():
-                values = per_test[task].get(obj, {}).get(m)
-                if values is not None and np.size(values):
-                    d.update(interval(values))
-                counts = empty[task].get(obj, {}).get(m)
-                if counts is not None:
-                    d["empty_plans"] = int(np.sum(counts))
 
 
 def _seed_interval(d: dict) -> dict:
@@ -133,28 +94,23 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
                 res[key] = train[key]
         if "effect_mae_cm" in res:
             res["effect_mae_cm"] = {v: _seed_interval(d) for v, d in res["effect_mae_cm"].items()}
-    t1, t2 = {}, {}
-    for src in (tasks, fewshot, dp):
-        _merge_methods(t1, src, "task1_error_cm")
-        _merge_methods(t2, src, "task2_success_pct")
-    per_test = _per_test([tasks, fewshot, dp])
-    empty = _per_test([tasks, fewshot, oracle], "empty_plans")
-    _annotate({"task1_error_cm": t1, "task2_success_pct": t2}, per_test, empty)
+    merged = TaskTable.merged([tasks, fewshot, dp])
+    table = merged.annotated()
+    t1, t2 = table["task1_error_cm"], table["task2_success_pct"]
     if t1:
         res["task1_error_cm"] = t1
     if t2:
         res["task2_success_pct"] = t2
-    pv = _task_pvalues(per_test)
+    pv = _task_pvalues(merged.per_test)
     if pv:
         res["task_pvalues"] = pv
     if oracle:
+        ceiling = TaskTable.from_json(oracle).annotated()
         res["oracle_ceiling"] = {
-            key: {o: {m: d["mean"] for m, d in ms.items()} for o, ms in oracle[key].items()}
-            for key in ("task1_error_cm", "task2_success_pct")
+            key: {o: {m: d["mean"] for m, d in ms.items()} for o, ms in ceiling[key].items()}
+            for key in TABLE_KEYS
         }
-        stats = {key: oracle[key] for key in ("task1_error_cm", "task2_success_pct")}
-        _annotate(stats, _per_test([oracle]), empty)
-        res["oracle_ceiling_stats"] = stats
+        res["oracle_ceiling_stats"] = ceiling
     objects = list(dict.fromkeys([*t1, *t2]))
     if objects:
         res["do_nothing"] = _do_nothing(cfg, objects)

@@ -17,8 +17,7 @@ from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
 from symjax.io import write_json
 from symjax.stages import paper
-from symjax.stages.paper import table
-from symjax.stages.stats import summary
+from symjax.stages.results import TaskTable
 
 
 def main(
@@ -27,18 +26,12 @@ def main(
     """Tasks 1 and 2 on every task object with the loaded `agent` -> out/results.json
     (`progress`: a bar over each object's tests)."""
     out = Path(out)
-    t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
-    empty = {"task1": {}, "task2": {}}  # per object and run: tests whose plan was empty
+    table, detail = TaskTable(), {}
     plan_ms, expansions = [], []
     for obj in cfg.plan.task_objects:
         z_o = object_symbol(agent.trained, obj, cfg)
         r = run_tests(cfg, obj, z_o, agent.library, agent.controller, backend, progress=progress)
-        t1[obj] = {"ours": summary(r["task1_errors_cm"].mean(axis=1))}
-        t2[obj] = {"ours": summary(100.0 * r["task2_success"].mean(axis=1))}
-        per_test["task1"][obj] = {"ours": r["task1_errors_cm"].round(3).tolist()}
-        per_test["task2"][obj] = {"ours": r["task2_success"].tolist()}
-        for task in empty:
-            empty[task][obj] = {"ours": (r[f"{task}_steps"] == 0).sum(axis=1).tolist()}
+        table.add(obj, "ours", r)
         plan_ms += r["plan_ms"]
         expansions += [e.plan.expansions for eps in r["episodes"].values() for e in eps]
         detail[obj] = {
@@ -50,20 +43,17 @@ def main(
     res = {
         "schema_version": 1,
         "preset": cfg.preset,
-        "task1_error_cm": t1,
-        "task2_success_pct": t2,
+        **table.to_json(),
         "paper": {
-            "task1_error_cm": table(paper.TASK1_CM["ours"], paper.SEEN),
-            "task2_success_pct": table(paper.TASK2_PCT["ours"], paper.SEEN),
+            "task1_error_cm": paper.table(paper.TASK1_CM["ours"], paper.SEEN),
+            "task2_success_pct": paper.table(paper.TASK2_PCT["ours"], paper.SEEN),
             "diffusion_policy": {
-                "task1_error_cm": table(paper.TASK1_CM["diffusion_policy"], paper.SEEN),
-                "task2_success_pct": table(paper.TASK2_PCT["diffusion_policy"], paper.SEEN),
+                "task1_error_cm": paper.table(paper.TASK1_CM["diffusion_policy"], paper.SEEN),
+                "task2_success_pct": paper.table(paper.TASK2_PCT["diffusion_policy"], paper.SEEN),
             },
         },
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
-        "per_test": per_test,
-        "empty_plans": empty,
         "detail": detail,
         "planner": {
             "median_ms": float(np.median(plan_ms)),

@@ -20,13 +20,8 @@ from symjax.fewshot import categorise
 from symjax.io import write_json
 from symjax.sim.objects import resolve_object
 from symjax.stages import paper
-from symjax.stages.stats import (
-    error_interval,
-    mcnemar_pvalue,
-    paired_t_pvalue,
-    success_interval,
-    summary,
-)
+from symjax.stages.results import TaskTable
+from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
 
 
 def main(
@@ -42,9 +37,7 @@ def main(
     out = Path(out)
     objects = list(objects or cfg.plan.novel_objects)
     names = [resolve_object(o).name for o in objects]  # unknown objects fail before any work
-    fewshot, t1, t2, pvals = {}, {}, {}, {"task1": {}, "task2": {}}
-    per_test = {"task1": {}, "task2": {}}
-    empty = {"task1": {}, "task2": {}}  # per object, method and run: tests whose plan was empty
+    fewshot, pvals, results = {}, {"task1": {}, "task2": {}}, TaskTable()
     for obj, name in zip(objects, names, strict=True):
         cat = categorise(cfg, agent, obj, cfg.plan.fewshot_demos, backend=backend)
         fewshot[name] = cat
@@ -59,35 +52,21 @@ def main(
                     cfg, obj, z_o, agent.library, agent.controller, backend, progress=progress
                 )
             )
-        t1[name], t2[name] = {}, {}
-        for m, r in runs.items():  # the figure's error bars are the intervals over the tests
-            e, s = r["task1_errors_cm"], r["task2_success"]
-            t1[name][m] = summary(e.mean(axis=1)) | error_interval(e)
-            t2[name][m] = summary(100.0 * s.mean(axis=1)) | success_interval(s)
-        per_test["task1"][name] = {
-            m: r["task1_errors_cm"].round(3).tolist() for m, r in runs.items()
-        }
-        per_test["task2"][name] = {m: r["task2_success"].tolist() for m, r in runs.items()}
-        for task in empty:
-            empty[task][name] = {
-                m: (r[f"{task}_steps"] == 0).sum(axis=1).tolist() for m, r in runs.items()
-            }
+            results.add(name, method, runs[method])
         pvals["task1"][name] = paired_t_pvalue(
             runs["ours"]["task1_errors_cm"].ravel(), runs["visual"]["task1_errors_cm"].ravel()
         )
         pvals["task2"][name] = mcnemar_pvalue(
             runs["ours"]["task2_success"].ravel(), runs["visual"]["task2_success"].ravel()
         )
-    figure = _figure(t1, t2, out / "figures")
+    tables = results.to_json()
+    figure = _figure(tables["task1_error_cm"], tables["task2_success_pct"], out / "figures")
     res = {
         "schema_version": 1,
         "preset": cfg.preset,
         "fewshot": fewshot,
-        "task1_error_cm": t1,
-        "task2_success_pct": t2,
+        **tables,
         "visual_vs_effect_pvalues": pvals,
-        "per_test": per_test,
-        "empty_plans": empty,
         "paper": {**paper.by_object(paper.FEWSHOT_OBJECTS), "fewshot": paper.FEWSHOT},
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
