@@ -10,6 +10,9 @@ import numpy as np
 
 from symjax.act.tasks import Tests, stacked, task1_tests, task2_tests
 from symjax.config import Config
+from symjax.sim.objects import resolve_object
+from symjax.sim.scene import build_scene
+from symjax.stages.stats import error_interval, success_interval, summary
 
 
 def start_positions(tests: Tests, rest_z: float) -> np.ndarray:
@@ -33,10 +36,6 @@ def do_nothing(cfg: Config, rest_z: float, runs: int, n: int) -> dict:
 def main(cfg: Config, objects) -> dict:
     """The do-nothing summaries of `objects` on cfg.plan's runs x tests_per_object tests ->
     {"task1_error_cm" | "task2_success_pct": {object: {mean, std, runs, n, ci95}}, "per_test"}."""
-    from symjax.sim.objects import resolve_object
-    from symjax.sim.scene import build_scene
-    from symjax.stages.stats import error_interval, success_interval, summary
-
     res: dict = {"task1_error_cm": {}, "task2_success_pct": {}}
     per_test: dict = {"task1": {}, "task2": {}}
     for obj in objects:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy import stats
 
 
 def summary(values) -> dict:
@@ -17,8 +18,6 @@ def summary(values) -> dict:
 
 def paired_t_pvalue(a, b) -> float:
     """Two-sided paired t-test over matched tests; 1.0 when the two are identical."""
-    from scipy import stats
-
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     if a.shape != b.shape:
         raise ValueError(f"paired test needs matched samples, got {a.shape} and {b.shape}")
@@ -30,8 +29,6 @@ def paired_t_pvalue(a, b) -> float:
 def mcnemar_pvalue(a, b) -> float:
     """Exact two-sided McNemar test of two matched success vectors (binomial on discordant
     pairs); 1.0 when no pair disagrees."""
-    from scipy import stats
-
     a, b = np.asarray(a, bool), np.asarray(b, bool)
     if a.shape != b.shape:
         raise ValueError(f"McNemar needs matched samples, got {a.shape} and {b.shape}")
@@ -44,8 +41,6 @@ def mcnemar_pvalue(a, b) -> float:
 def t_interval(values, level: float = 0.95) -> tuple[float, float] | None:
     """Student-t interval of the mean of `values` (ddof 1, n - 1 degrees of freedom); None for
     fewer than two values, whose spread is unknown."""
-    from scipy import stats
-
     v = np.ravel(np.asarray(values, np.float64))
     if len(v) < 2:
         return None
@@ -56,8 +51,6 @@ def t_interval(values, level: float = 0.95) -> tuple[float, float] | None:
 def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a success rate (fractions in [0, 1]); unlike the normal
     approximation it stays inside [0, 1] and is not empty at 0 or n successes."""
-    from scipy import stats
-
     if n < 1 or not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n and n >= 1, got {successes} of {n}")
     z = stats.norm.ppf(0.5 + level / 2)
