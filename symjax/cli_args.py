@@ -24,7 +24,13 @@ AGENT: Flag = (("--agent",), dict(required=True, help="an agent folder (OUT/agen
                "`symjax cnmp`, or a run's plan/agent)"))  # fmt: skip
 TASK: Flag = (("--task",), dict(type=int, choices=[1, 2], default=1))
 OBJECT: Flag = (("--object",), dict(default="cube", help="object name or MJCF path"))
-SEED: Flag = (("--seed",), dict(type=int, default=0, help="which seeded test"))
+SEED: Flag = (("--seed",), dict(type=int, default=None, help="which seeded test (default 0): a "
+              "one-test set of its own, not test N of a stage's (see --test)"))  # fmt: skip
+TEST: Flag = (("--test",), dict(type=int, default=None, metavar="K", help="replay test K of the "
+              "tasks stage's run (see --run): the row whose score results.json's per_test "
+              "holds"))  # fmt: skip
+RUN: Flag = (("--run",), dict(type=int, default=None, metavar="R", help="with --test: the run "
+             "(default 0; the stage's seed R of plan.runs)"))  # fmt: skip
 DATA: Flag = (("--data",), dict(required=True, help="dataset directory from `symjax collect`"))
 VIEW_TEXT = (
     "Plans and executes the test `symjax plan` does, prints it, then replays it in MuJoCo's "
@@ -56,14 +62,14 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
         (("--train-dir",), dict(required=True, help="a finished `symjax train` output")),
     ], {}),
     ("plan", "plan and execute one Task 1 / Task 2 test with an agent", "runs/{preset}/plan",
-     [AGENT, TASK, OBJECT, SEED], {}),
+     [AGENT, TASK, OBJECT, SEED, TEST, RUN], {}),
     ("render", "videos of an agent's planned executions -> OUT/videos/", "runs/{preset}/plan", [
         AGENT, TASK, OBJECT,
         (("--tests",), dict(type=int, default=2, help="how many seeded tests to film")),
         (("--seed",), dict(type=int, default=0, help="the first test's seed")),
     ], {}),
     ("view", "replay one planned test in MuJoCo's interactive viewer (needs a display)",
-     "runs/{preset}/plan", [AGENT, TASK, OBJECT, SEED], dict(description=VIEW_TEXT)),
+     "runs/{preset}/plan", [AGENT, TASK, OBJECT, SEED, TEST, RUN], dict(description=VIEW_TEXT)),
     ("fewshot", "object symbol of a novel object from a few demos", "runs/{preset}/plan", [
         AGENT,
         (("--object",), dict(required=True, help="object name or MJCF path")),

@@ -100,25 +100,69 @@ def reproduce(args, cfg: Config) -> None:
     print(f"total {res.get('timing_s', {}).get('total', 0):.0f} s over all finished stages")
 
 
+def _which_test(args, cfg: Config) -> tuple[int, int, int | None]:
+    """(n, seed, test) for run_task: --seed S alone -> a one-test set of seed S; --test K
+    [--run R] -> test K of the tasks stage's run R (n = plan.tests_per_object, seed = R, as
+    run_tests draws them). Conflicting or out-of-range flags: a ValueError saying which."""
+    if args.test is None:
+        if args.run is not None:
+            raise ValueError("--run R needs --test K (test K of run R of the tasks stage)")
+        return 1, 0 if args.seed is None else args.seed, None
+    if args.seed is not None:
+        raise ValueError(
+            "--seed and --test conflict: --test K [--run R] replays test K of the tasks stage's "
+            "run R; --seed S plans a one-test set of its own"
+        )
+    n, runs, run = cfg.plan.tests_per_object, cfg.plan.runs, args.run or 0
+    if not 0 <= args.test < n:
+        raise ValueError(
+            f"--test {args.test} is out of range: this agent's config runs tests 0 to {n - 1} "
+            f"(plan.tests_per_object = {n})"
+        )
+    if not 0 <= run < runs:
+        raise ValueError(
+            f"--run {run} is out of range: this agent's config runs 0 to {runs - 1} "
+            f"(plan.runs = {runs})"
+        )
+    return n, run, args.test
+
+
 def _planned_test(args, cfg: Config):
-    """(object, agent, run_task result) of the one seeded test `plan` and `view` show."""
+    """(object, agent, run_task result) of the one test `plan` and `view` show: seeded on its own
+    (--seed) or replayed from the tasks stage's set (--test, --run; see _which_test)."""
+    n, seed, test = _which_test(args, cfg)  # flags checked before anything loads
     obj = resolve_object(args.object)  # unknown names fail before anything loads
     agent = load_agent(args.agent, cfg)
     z_o = object_symbol(agent.trained, args.object, cfg)
-    res = run_task(cfg, args.task, args.object, z_o, agent.library, agent.controller, 1,
-                   seed=args.seed, backend=cfg.collect.backend)  # fmt: skip
+    res = run_task(cfg, args.task, args.object, z_o, agent.library, agent.controller, n,
+                   seed=seed, backend=cfg.collect.backend, test=test)  # fmt: skip
     return obj, agent, res
+
+
+def _score_line(args, obj, res) -> str:
+    """The replayed test's score as the tasks stage records it in results.json's per_test."""
+    key = f"per_test.task{args.task}.{obj.name}.ours[{args.run or 0}][{args.test}]"
+    if args.task == 1:
+        return f"{key} = {round(float(res['errors_cm'][0]), 3)} (Task 1 error, cm)"
+    return f"{key} = {str(bool(res['success'][0])).lower()} (Task 2 stacked)"
 
 
 def plan(args, cfg: Config) -> None:
     obj, agent, res = _planned_test(args, cfg)
     ep = res["episodes"][0]
+    which = (
+        f"test seed {0 if args.seed is None else args.seed}"
+        if args.test is None
+        else f"test {args.test} of run {args.run or 0} of the tasks stage"
+    )
     print(
-        f"{obj.name}: object symbol z_o={ep.z_o}; task {args.task} (test seed {args.seed}); "
+        f"{obj.name}: object symbol z_o={ep.z_o}; task {args.task} ({which}); "
         f"start {np.round(ep.positions[0], 3)}  goal {np.round(ep.goal, 3)}"
     )
     print("\n".join(episode_lines(ep, cfg.sim.T, agent.action_primitives)))
     print(f"{len(ep.executed)} steps, {ep.replans} replans; {outcome(cfg, res, 0)[1]}")
+    if args.test is not None:
+        print(_score_line(args, obj, res))
 
 
 def render(args, cfg: Config) -> None:
@@ -152,6 +196,8 @@ def view_test(args, cfg: Config) -> None:
     ep, tests = res["episodes"][0], res["tests"]
     print("\n".join(episode_lines(ep, cfg.sim.T, agent.action_primitives)))
     print(outcome(cfg, res, 0)[1])
+    if args.test is not None:
+        print(_score_line(args, obj, res))
     scene = build_scene(args.object, None if args.task == 1 else float(tests.target_height[0]))
     starts = ep.start_qpos or [
         scene.home_qpos(tests.start[0], None if args.task == 1 else tests.target_xy[0])

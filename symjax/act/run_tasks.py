@@ -43,16 +43,21 @@ def _advance(k: int) -> None:
         bar.update(k)
 
 
-def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: str, run_batch):
+def run_episodes(
+    cfg: Config, task: int, obj: str, n: int, seed: int, backend: str, run_batch, test=None
+):
     """The shared shell of every task runner: n seeded tests of `task` on `obj`, batched per scene
     (one scene per target height in Task 2), each batch executed by
     run_batch(scene, engine, qpos [B, nq], tests, rows [B], batch_index) -> episodes with `.final`
-    (rows: the batch's indices into `tests`, whose goals it is to reach).
+    (rows: the batch's indices into `tests`, whose goals it is to reach). test: only test `test`
+    of the n, run alone (the results then hold that one test).
     -> {task, object, episodes, tests, errors_cm [n] (Task 1) | success [n] bool (Task 2)}."""
     from symjax.act.tasks import stacked
 
     rest_z = build_scene(obj).rest_z
     tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
+    if test is not None:
+        tests, n = tests.take([test]), 1
     heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))
     episodes = [None] * n
     for j, h in enumerate(heights):
@@ -94,9 +99,11 @@ def run_task(
     n: int,
     seed: int,
     backend: str = "auto",
+    test: int | None = None,
 ) -> dict:
     """n seeded tests of `task` on `obj` planned with object symbol z_o. Task 1 -> errors_cm [n];
-    Task 2 -> success [n] bool. Also the episodes, for reports and figures."""
+    Task 2 -> success [n] bool. Also the episodes, for reports and figures. test: only test
+    `test` of the n (a replay of one test of a stage's run), run alone."""
 
     def run_batch(scene, engine, qpos, tests, rows, _):
         params = task_params(cfg, tests, scene.half_extent, scene.rest_z)
@@ -105,7 +112,7 @@ def run_task(
             [params[i] for i in rows], on_finished=_advance,
         )  # fmt: skip
 
-    out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)
+    out = run_episodes(cfg, task, obj, n, seed, backend, run_batch, test)
     out["z_o"] = z_o
     out["replans"] = np.array([ep.replans for ep in out["episodes"]])
     return out

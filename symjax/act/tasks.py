@@ -36,6 +36,12 @@ class Tests:
     target_xy: np.ndarray
     target_height: np.ndarray
 
+    def take(self, rows) -> Tests:
+        """The tests of `rows`, in that order."""
+        rows = np.asarray(rows, int)
+        return Tests(self.task, self.start[rows], self.goal[rows], self.target_xy[rows],
+                     self.target_height[rows])  # fmt: skip
+
 
 def _inside(p: np.ndarray, cfg: Config, margin: float) -> bool:
     (x0, x1), (y0, y1) = cfg.sim.workspace_x, cfg.sim.workspace_y
