@@ -38,6 +38,12 @@ VIEW_TEXT = (
     "MUJOCO_GL=egl|osmesa) it says so in one line and exits 2: `symjax render` films the same "
     "test headless."
 )
+CHECK_TEXT = (
+    "symjax check RESULTS checks one results.json for its schema and value ranges. "
+    "symjax check --compare A B compares two (e.g. of two machines): one line per number "
+    "(name, A, B, verdict); a number differs when the 95 % intervals of A and B do not overlap "
+    "(docs/architecture.md, 'Comparing two runs')."
+)
 REPRODUCE_TEXT = (
     "Runs the stages in order into --out, skipping those stages.json marks done; a folder made "
     "with another config is refused. The report is rebuilt after every call."
@@ -86,11 +92,15 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
      [(("--stages",), dict(nargs="+", default=None, metavar="STAGE", help="run only these "
                            "stages (default: all, in order; listed below)"))],
      dict(description=REPRODUCE_TEXT, epilog=f"stages, in order: {', '.join(ORDER)}")),
-    ("check", "check a reproduce run's results.json (exit 1 on problems)", None, [
-        (("results",), dict(help="path of a results.json written by `symjax reproduce`")),
+    ("check", "check a reproduce run's results.json, or compare two (exit 1 on problems)", None, [
+        (("results",), dict(nargs="?", default=None, help="path of a results.json written by "
+                            "`symjax reproduce`")),
         (("--acts",), dict(action="store_true", help="also check that its agent reaches goals")),
         (("--partial",), dict(action="store_true", help="not every stage ran: no missing keys")),
-    ], {}),
+        (("--compare",), dict(nargs=2, metavar=("A", "B"), default=None, help="instead: list the "
+                              "numbers of two results.json of one preset that differ beyond "
+                              "their 95 %% intervals (exit 1 when some do)")),
+    ], dict(description=CHECK_TEXT)),
     # runs/bench, never over the committed results/bench
     ("bench", "measure speed on this machine -> runs/bench/<machine>.json", "runs/bench", [
         (("what",), dict(choices=["collect", "train", "plan", "all"])),

@@ -24,7 +24,7 @@ from symjax.render import gl_available, no_gl_notice, render_videos
 from symjax.sim.backends import BackendError
 from symjax.sim.objects import MJCF_DIR, ObjectError, resolve_object
 from symjax.sim.scene import SceneError, build_scene
-from symjax.stages import check
+from symjax.stages import check, compare
 from symjax.stages.baseline import METHOD
 from symjax.stages.paper import EFFECT_ERROR_CM
 from symjax.stages.registry import STAGES
@@ -231,6 +231,14 @@ def fewshot(args, cfg: Config) -> None:
 
 
 def check_results(args, cfg: Config) -> int:
+    if args.compare is not None:
+        if args.results is not None or args.acts or args.partial:
+            raise ValueError("--compare A B takes no RESULTS, --acts or --partial")
+        lines, code = compare.main(*args.compare)
+        print("\n".join(lines))
+        return code
+    if args.results is None:
+        raise ValueError("give a results.json to check, or --compare A B")
     found = check.main(args.results, full=not args.partial, acts=args.acts)
     for line in found:
         print(f"results check: {line}", file=sys.stderr)
