@@ -24,13 +24,25 @@ AGENT: Flag = (("--agent",), dict(required=True, help="an agent folder (OUT/agen
                "`symjax cnmp`, or a run's plan/agent)"))  # fmt: skip
 TASK: Flag = (("--task",), dict(type=int, choices=[1, 2], default=1))
 OBJECT: Flag = (("--object",), dict(default="cube", help="object name or MJCF path"))
-SEED: Flag = (("--seed",), dict(type=int, default=0, help="which seeded test"))
+SEED: Flag = (("--seed",), dict(type=int, default=None, help="which seeded test (default 0): a "
+              "one-test set of its own, not test N of a stage's (see --test)"))  # fmt: skip
+TEST: Flag = (("--test",), dict(type=int, default=None, metavar="K", help="replay test K of the "
+              "tasks stage's run (see --run): the row whose score results.json's per_test "
+              "holds"))  # fmt: skip
+RUN: Flag = (("--run",), dict(type=int, default=None, metavar="R", help="with --test: the run "
+             "(default 0; the stage's seed R of plan.runs)"))  # fmt: skip
 DATA: Flag = (("--data",), dict(required=True, help="dataset directory from `symjax collect`"))
 VIEW_TEXT = (
     "Plans and executes the test `symjax plan` does, prints it, then replays it in MuJoCo's "
     "viewer until its window is closed. Without a display (no DISPLAY or WAYLAND_DISPLAY, or "
     "MUJOCO_GL=egl|osmesa) it says so in one line and exits 2: `symjax render` films the same "
     "test headless."
+)
+CHECK_TEXT = (
+    "symjax check RESULTS checks one results.json for its schema and value ranges. "
+    "symjax check --compare A B compares two (e.g. of two machines): one line per number "
+    "(name, A, B, verdict); a number differs when the 95 % intervals of A and B do not overlap "
+    "(docs/architecture.md, 'Comparing two runs')."
 )
 REPRODUCE_TEXT = (
     "Runs the stages in order into --out, skipping those stages.json marks done; a folder made "
@@ -56,14 +68,14 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
         (("--train-dir",), dict(required=True, help="a finished `symjax train` output")),
     ], {}),
     ("plan", "plan and execute one Task 1 / Task 2 test with an agent", "runs/{preset}/plan",
-     [AGENT, TASK, OBJECT, SEED], {}),
+     [AGENT, TASK, OBJECT, SEED, TEST, RUN], {}),
     ("render", "videos of an agent's planned executions -> OUT/videos/", "runs/{preset}/plan", [
         AGENT, TASK, OBJECT,
         (("--tests",), dict(type=int, default=2, help="how many seeded tests to film")),
         (("--seed",), dict(type=int, default=0, help="the first test's seed")),
     ], {}),
     ("view", "replay one planned test in MuJoCo's interactive viewer (needs a display)",
-     "runs/{preset}/plan", [AGENT, TASK, OBJECT, SEED], dict(description=VIEW_TEXT)),
+     "runs/{preset}/plan", [AGENT, TASK, OBJECT, SEED, TEST, RUN], dict(description=VIEW_TEXT)),
     ("fewshot", "object symbol of a novel object from a few demos", "runs/{preset}/plan", [
         AGENT,
         (("--object",), dict(required=True, help="object name or MJCF path")),
@@ -80,11 +92,15 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
      [(("--stages",), dict(nargs="+", default=None, metavar="STAGE", help="run only these "
                            "stages (default: all, in order; listed below)"))],
      dict(description=REPRODUCE_TEXT, epilog=f"stages, in order: {', '.join(ORDER)}")),
-    ("check", "check a reproduce run's results.json (exit 1 on problems)", None, [
-        (("results",), dict(help="path of a results.json written by `symjax reproduce`")),
+    ("check", "check a reproduce run's results.json, or compare two (exit 1 on problems)", None, [
+        (("results",), dict(nargs="?", default=None, help="path of a results.json written by "
+                            "`symjax reproduce`")),
         (("--acts",), dict(action="store_true", help="also check that its agent reaches goals")),
         (("--partial",), dict(action="store_true", help="not every stage ran: no missing keys")),
-    ], {}),
+        (("--compare",), dict(nargs=2, metavar=("A", "B"), default=None, help="instead: list the "
+                              "numbers of two results.json of one preset that differ beyond "
+                              "their 95 %% intervals (exit 1 when some do)")),
+    ], dict(description=CHECK_TEXT)),
     # runs/bench, never over the committed results/bench
     ("bench", "measure speed on this machine -> runs/bench/<machine>.json", "runs/bench", [
         (("what",), dict(choices=["collect", "train", "plan", "all"])),
