@@ -28,14 +28,14 @@ __all__ = [*_API, "make_env"]
 def make_env(task: int, **kwargs):
     """The Gymnasium environment of Task `task` (1 | 2): gymnasium.make("symjax/Task{task}-v0",
     **kwargs); kwargs: symjax.envs.task_env.TaskEnv's (obj, preset, cfg, chunk, ...)."""
-    from symjax.envs import make
+    from symjax.envs import make  # lazy: `import symjax` loads no Gymnasium (tests/test_api.py)
 
     return make(task, **kwargs)
 
 
 def __getattr__(name: str):
     if name in _API:
-        from symjax import api
+        from symjax import api  # lazy: `import symjax` stays cheap (tests/test_api.py)
 
         return getattr(api, name)
     raise AttributeError(f"module 'symjax' has no attribute {name!r}")

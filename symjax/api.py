@@ -11,10 +11,18 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from symjax.config import Config
+from symjax.act.agent_meta import AgentError
+from symjax.config import Config, from_dict
+from symjax.sim.objects import resolve_object
+
+# symjax.api loads no JAX (`symjax.run_test` is importable without it: tests/test_api.py), so
+# the modules that run the networks are imported in the calls that need them
+if TYPE_CHECKING:
+    from symjax.act.agent import Agent
 
 
 @dataclasses.dataclass(frozen=True)
@@ -22,7 +30,7 @@ class LoadedAgent:
     """An agent folder loaded once: the agent (symjax.act.agent.Agent: effect network, library,
     CNMP controller) and the config recorded in its agent.json."""
 
-    agent: object
+    agent: Agent
     cfg: Config
     path: Path
 
@@ -100,8 +108,7 @@ def load(path: str | Path = "results/quick/plan/agent") -> LoadedAgent:
     """The agent in folder `path` (agent.json, library.npz, effect_net.npz, cnmp.npz), with the
     config it was made under. Raises symjax.act.agent.AgentError when the folder is missing or
     damaged."""
-    from symjax.act.agent import AgentError, load_agent
-    from symjax.config import from_dict
+    from symjax.act.agent import load_agent  # JAX and Flax
 
     path = Path(path)
     agent = load_agent(path)
@@ -117,7 +124,7 @@ def load(path: str | Path = "results/quick/plan/agent") -> LoadedAgent:
 def object_symbol(agent: LoadedAgent, obj: str) -> int:
     """The object symbol z_o of `obj` (a name or an MJCF path) from its depth image through the
     agent's object encoder: the symbol the tests plan with."""
-    from symjax.act.run_tasks import object_symbol as visual_symbol
+    from symjax.act.run_tasks import object_symbol as visual_symbol  # JAX
 
     return visual_symbol(agent.agent.trained, obj, agent.cfg)
 
@@ -135,8 +142,7 @@ def run_tests(
     z_o (default: object_symbol) and executed in simulation, as the stages run them
     (symjax.act.run_tasks.run_task; n = cfg.plan.tests_per_object and seed r: run r of the
     stages). backend: the physics (auto: mjx when JAX sees a GPU, else cpu)."""
-    from symjax.act.run_tasks import run_task
-    from symjax.sim.objects import resolve_object
+    from symjax.act.run_tasks import run_task  # JAX
 
     name = resolve_object(obj).name  # unknown names fail before anything runs
     if task not in (1, 2):
@@ -195,8 +201,7 @@ def categorise(
 ) -> Category:
     """Few-shot categorisation of `obj` (e.g. a novel object: torus) from `demos` exploration
     interactions (default cfg.plan.fewshot_demos, the paper's 3), as `symjax fewshot`."""
-    from symjax.fewshot import categorise as fewshot
-    from symjax.sim.objects import resolve_object
+    from symjax.fewshot import categorise as fewshot  # JAX
 
     name = resolve_object(obj).name
     n = demos or agent.cfg.plan.fewshot_demos

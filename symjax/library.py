@@ -6,15 +6,14 @@ import dataclasses
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-if TYPE_CHECKING:  # JAX is imported where the network is called: the library loads without it
-    import jax
-
-    from symjax.models.effect_net import EffectNet
-    from symjax.train.inference import Trained
+from symjax.models.bottleneck import int_to_bits
+from symjax.models.effect_net import EffectNet
+from symjax.train.inference import Trained
 
 FORMAT_VERSION = 1
 
@@ -25,10 +24,6 @@ class LibraryError(ValueError):
 
 def decode_all(model: EffectNet, s_o: int, s_a: int) -> jax.Array:
     """Standardised effects [2^s_o, 2^s_a, T, 7] for every (z_o, z_a): one batched decoder call."""
-    import jax.numpy as jnp
-
-    from symjax.models.bottleneck import int_to_bits
-
     zo = int_to_bits(jnp.arange(2**s_o), s_o)
     za = int_to_bits(jnp.arange(2**s_a), s_a)
     zo_b = jnp.broadcast_to(zo[:, None, :], (2**s_o, 2**s_a, s_o))
@@ -107,8 +102,6 @@ def library_from_symbols(
 ) -> EffectLibrary:
     """The decoder over all symbol pairs (once, then to the host), support from the training
     symbols z_o [N], z_a [N] (ints) already computed by the caller."""
-    import jax
-
     s_o, s_a = trained.cfg.model.s_o, trained.cfg.model.s_a
     eff = np.asarray(jax.device_get(decode_all(trained.model(seed_index), s_o, s_a)))
     eff = eff * trained.norm.effect_std + trained.norm.effect_mean

@@ -2,87 +2,28 @@
 
 from __future__ import annotations
 
-import functools
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
+from PIL import Image, ImageDraw
 
-GL_BACKENDS = ("egl", "osmesa")
+from symjax.act.run_tasks import object_symbol, outcome, run_task
+from symjax.gl import GL_BACKENDS as GL_BACKENDS
+from symjax.gl import gl_available, no_gl_notice
+from symjax.sim.backends import expand_ctrl
+from symjax.sim.objects import resolve_object
+from symjax.sim.scene import build_scene
+
 # a free camera that shows the arm, its base and the planning area of the table (no MJCF change)
 CAMERA = {"lookat": (0.5, 0.0, 0.32), "azimuth": 120.0, "elevation": -30.0, "distance": 1.9}
-_PROBE = (
-    "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); d = mujoco.MjData(m); "
-    "mujoco.mj_forward(m, d); r = mujoco.Renderer(m, 8, 8); r.update_scene(d); r.render()"
-)
-
-
-def _candidates() -> tuple[str, ...]:
-    user = os.environ.get("MUJOCO_GL", "").lower().strip()
-    return tuple(dict.fromkeys(((user,) if user in GL_BACKENDS else ()) + GL_BACKENDS))
-
-
-def no_gl_notice() -> str:
-    return f"no OpenGL (tried {', '.join(_candidates())}): videos skipped"
-
-
-def _probe(backend: str) -> bool:
-    # mujoco reads MUJOCO_GL once, at import: each backend is tried in a fresh interpreter
-    env = dict(os.environ, MUJOCO_GL=backend)
-    try:
-        r = subprocess.run(
-            [sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=120
-        )
-    except subprocess.TimeoutExpired:
-        return False
-    return r.returncode == 0
-
-
-def _activate(backend: str) -> bool:
-    """Make mujoco.Renderer in this process open `backend` contexts."""
-    if "mujoco" not in sys.modules:  # the documented way: set before mujoco is imported
-        os.environ["MUJOCO_GL"] = backend
-        return True
-    from mujoco.rendering.classic import gl_context
-
-    current = getattr(gl_context, "GLContext", None)
-    if current is not None and current.__module__.startswith(f"mujoco.{backend}"):
-        return True
-    if "OpenGL" in sys.modules and os.environ.get("PYOPENGL_PLATFORM", "") != backend:
-        return False  # PyOpenGL has fixed another platform for this process
-    # mujoco was imported with another MUJOCO_GL: swap the context class Renderer instantiates
-    try:
-        if backend == "egl":
-            from mujoco.egl import GLContext
-        else:
-            from mujoco.osmesa import GLContext
-    except (ImportError, OSError, AttributeError):
-        return False
-    os.environ["MUJOCO_GL"] = backend
-    gl_context.GLContext = GLContext
-    return True
-
-
-@functools.lru_cache(maxsize=1)
-def gl_available() -> str | None:
-    """The first headless OpenGL backend (MUJOCO_GL if it names one, then egl, osmesa) that can
-    render here, made the one this process renders with; None when none works."""
-    for backend in _candidates():
-        if _probe(backend) and _activate(backend):
-            return backend
-    return None
 
 
 def replay(scene, qpos0: np.ndarray, ctrl: np.ndarray, n_sub: int, stride: int = 1) -> np.ndarray:
     """One executed step again in C MuJoCo, as CpuEngine runs it: qpos0 [nq], control points
     ctrl [P, 7] -> qpos [F, nq] at control points 0 (the start), stride, 2 stride, ... and P."""
-    import mujoco
-
-    from symjax.sim.backends import expand_ctrl
-
     m = scene.m
     d = mujoco.MjData(m)
     mujoco.mj_resetData(m, d)
@@ -100,8 +41,6 @@ def replay(scene, qpos0: np.ndarray, ctrl: np.ndarray, n_sub: int, stride: int =
 
 
 def _marker(scn, pos, radius: float = 0.02, rgba=(0.1, 0.9, 0.2, 0.5)) -> None:
-    import mujoco
-
     if scn.ngeom < scn.maxgeom:
         mujoco.mjv_initGeom(
             scn.geoms[scn.ngeom],
@@ -117,8 +56,6 @@ def _marker(scn, pos, radius: float = 0.02, rgba=(0.1, 0.9, 0.2, 0.5)) -> None:
 def _caption(img: np.ndarray, text: str, bottom: str | None = None, ok: bool | None = None):
     """The frame with `text` on a black band at the top and `bottom` (the outcome) on one at the
     bottom, green when ok, red when not, white when not said."""
-    from PIL import Image, ImageDraw
-
     im = Image.fromarray(img)
     draw = ImageDraw.Draw(im)
     draw.rectangle((0, 0, im.width, 14), fill=(0, 0, 0))
@@ -171,8 +108,6 @@ def render_episode(
     step, `goal` [3] as a green sphere, to path (.gif or .mp4). size = (height, width).
     outcome: a caption at the bottom of the last step's frames (green if ok, red if not), whose
     last frame is then held for `hold` seconds."""
-    import mujoco
-
     if gl_available() is None:
         raise RuntimeError(no_gl_notice())
     cam = mujoco.MjvCamera()
@@ -211,10 +146,6 @@ def render_videos(
     out_dir/videos/<object>_task<task>_<i>.gif with its outcome (run_tasks.outcome) captioned on
     the last step. report(path, success, outcome line), if given, is called after each video.
     Without OpenGL: prints one notice, returns []."""
-    from symjax.act.run_tasks import object_symbol, outcome, run_task
-    from symjax.sim.objects import resolve_object
-    from symjax.sim.scene import build_scene
-
     if gl_available() is None:
         print(no_gl_notice())
         return []

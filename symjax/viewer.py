@@ -12,7 +12,10 @@ import os
 import sys
 import time
 
+import mujoco
 import numpy as np
+
+from symjax.render import _marker, replay
 
 
 class ViewerError(ValueError):
@@ -31,7 +34,7 @@ def display_problem() -> str | None:
     ):
         return "no display (DISPLAY and WAYLAND_DISPLAY are unset)"
     try:
-        import glfw
+        import glfw  # lazy: a display library, optional (display_problem says when it is missing)
     except Exception as exc:  # the library or its shared object is missing
         return f"GLFW is unavailable ({type(exc).__name__}: {exc})"
     if not glfw.init():
@@ -43,8 +46,6 @@ def trajectory(scene, starts: list, ctrls: list, n_sub: int) -> np.ndarray:
     """qpos [F, nq] of every executed step again (start qpos [nq] and ctrl [P, 7] each, as
     Episode.start_qpos and Episode.ctrls hold them), at every control point, steps one after
     the other (each from its own start: the arm back at home between steps)."""
-    from symjax.render import replay
-
     if not ctrls:
         return np.asarray(starts, np.float64).reshape(len(starts), -1)
     return np.concatenate(
@@ -55,14 +56,12 @@ def trajectory(scene, starts: list, ctrls: list, n_sub: int) -> np.ndarray:
 def view(scene, qpos: np.ndarray, dt: float, goal: np.ndarray | None = None) -> None:
     """Play qpos [F, nq] in the passive viewer, one frame every dt seconds, looping (a second's
     pause between loops) until the window is closed."""
-    import mujoco
-    import mujoco.viewer
-
-    from symjax.render import _marker
+    # lazy: mujoco.viewer imports GLFW, a display library that may be missing (display_problem)
+    from mujoco import viewer as mujoco_viewer
 
     m = scene.m
     d = mujoco.MjData(m)
-    with mujoco.viewer.launch_passive(m, d) as v:
+    with mujoco_viewer.launch_passive(m, d) as v:
         if goal is not None:
             with v.lock():
                 v.user_scn.ngeom = 0

@@ -5,7 +5,6 @@ retrained, by every evaluation (the paper-scale agent ships with results/paper).
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import jax
@@ -15,6 +14,12 @@ import numpy as np
 from flax import nnx
 from jax.extend.core import Var
 
+# the agent.json readers live in agent_meta (no JAX: the CLI reads them before parsing);
+# imported from here as before
+from symjax.act.agent_meta import AGENT_FORMAT as AGENT_FORMAT
+from symjax.act.agent_meta import AgentError as AgentError
+from symjax.act.agent_meta import read_agent_config as read_agent_config
+from symjax.act.agent_meta import read_agent_meta
 from symjax.config import Config, differences, from_dict
 from symjax.data.dataset import Dataset, load_dataset
 from symjax.io import write_json
@@ -23,18 +28,15 @@ from symjax.models.bottleneck import int_to_bits
 from symjax.models.cnmp import CNMP, gammas_from_symbols
 from symjax.sim.primitives import PRIMITIVES
 from symjax.train.ckpt import CheckpointError, load_arrays, save_arrays
+from symjax.train.cnmp_loop import train_cnmp
 from symjax.train.data import Norm
 from symjax.train.evaluate import symbols
 from symjax.train.inference import Controller, Trained, TrajNorm, build_model
+from symjax.train.loop import train_variant
 
-AGENT_FORMAT = 1
 # the effect network's and the CNMP's non-Param state; an agent saved without them (older folders)
 # has it rebuilt at load (`abstract_split`)
 STATE_FILES = ("effect_state.npz", "cnmp_state.npz")
-
-
-class AgentError(ValueError):
-    """An agent folder that is missing, damaged or made under another config."""
 
 
 @dataclasses.dataclass
@@ -62,9 +64,6 @@ def build_agent(
 ) -> Agent:
     """Library of seed `seed_index` (saved to out/library.npz) and a CNMP trained on the training
     rows with gamma = [z_a, z_o, p_0] from that seed's hard symbols (out/cnmp, resumable)."""
-    # the training loops are imported only where an agent is trained: loading one never needs them
-    from symjax.train.cnmp_loop import train_cnmp
-
     out = Path(out)
     rows = trained.splits.train
     zo, za = symbols(trained, ds, rows, seed_index)  # once: for the support and for gamma
@@ -121,33 +120,6 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     }
     write_json(out / "agent.json", meta)
     return out
-
-
-def read_agent_meta(path: str | Path) -> dict:
-    """The agent folder's agent.json, checked for its format and its config."""
-    path = Path(path)
-    try:
-        meta = json.loads((path / "agent.json").read_text())
-    except FileNotFoundError:
-        raise AgentError(
-            f"{path} holds no agent (no agent.json): build one with the cnmp stage"
-        ) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise AgentError(f"{path}/agent.json is unreadable ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != AGENT_FORMAT:
-        got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
-        raise AgentError(f"{path}: agent format {got} is not {AGENT_FORMAT}")
-    if not isinstance(meta.get("config"), dict):
-        raise AgentError(f"{path}/agent.json records no config: rebuild the agent")
-    return meta
-
-
-def read_agent_config(path: str | Path) -> Config:
-    """The config an agent folder was made with (its agent.json), without loading weights."""
-    try:
-        return from_dict(read_agent_meta(path)["config"])
-    except (TypeError, ValueError) as exc:
-        raise AgentError(f"{path}/agent.json holds an unreadable config ({exc})") from None
 
 
 def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
@@ -253,8 +225,6 @@ def train_agent(
 
     train_dir: a `symjax train` output whose `ours/` holds all of cfg.train.seeds (Table I); when
     given, its seed 0 network is the agent's (loaded, or finished there) instead of a new run."""
-    from symjax.train.loop import train_variant  # training only, as in build_agent
-
     out = Path(out)
     ds = load_dataset(data)
     if train_dir is not None:

@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 
 from symjax.config import Config
+from symjax.planning import PlanParams
 
 TARGET_HEIGHTS = (0.04, 0.06, 0.08, 0.10)  # stacking-block heights (m): a few, so MJX compiles few
 TARGET_HALF = 0.04  # the target block is 8 x 8 cm
@@ -108,11 +109,11 @@ def target_obstacles(tests: Tests, half_extent: np.ndarray, rest_z: float) -> li
     return out
 
 
-def task_params(cfg: Config, tests: Tests, half_extent: np.ndarray, rest_z: float) -> list:
+def task_params(
+    cfg: Config, tests: Tests, half_extent: np.ndarray, rest_z: float
+) -> list[PlanParams]:
     """The planner's settings for each test [B]: cfg.plan's, with Task 2's goal segment and
     target block as an obstacle."""
-    from symjax.planning import PlanParams
-
     base = PlanParams.from_config(cfg.plan)
     if tests.task != 2:
         return [base] * len(tests.start)

@@ -20,6 +20,8 @@ def read_metrics(path: str | Path) -> list[dict]:
 def plot_learning_curve(metrics: str | Path, png: str | Path, title: str = "") -> Path:
     """Denoising losses of metrics.jsonl against the optimisation step (log scale), the legend
     outside the axes so that it covers no curve. Raises ImportError without matplotlib."""
+    # lazy: plotting is optional here (ImportError without matplotlib), and Agg must be chosen
+    # before pyplot is imported
     import matplotlib
 
     matplotlib.use("Agg")

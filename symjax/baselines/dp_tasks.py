@@ -29,6 +29,7 @@ import math
 import jax
 import numpy as np
 
+from symjax.act.run_tasks import run_episodes
 from symjax.config import Config
 from symjax.envs.stepping import Carry, at_rest, home_start, release, run_chunk
 from symjax.sim.backends import Rollout
@@ -167,8 +168,6 @@ def run_dp_task(
     """n seeded tests of `task` on `obj` (the same tests as symjax.act.run_tasks.run_task for this
     seed) with the Diffusion Policy. Task 1 -> errors_cm [n]; Task 2 -> success [n] bool; also the
     episodes, the tests and the executions per test."""
-    from symjax.act.run_tasks import run_episodes
-
     key = jax.random.fold_in(jax.random.key(cfg.dp.seed), 1000 * task + seed)
 
     def run_batch(scene, engine, qpos, tests, rows, j):

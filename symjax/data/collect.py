@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import platform
 import time
+from importlib.metadata import version
 from pathlib import Path
 
+import jax
+import mujoco
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -21,9 +24,6 @@ from symjax.sim.scene import build_scene, check_mjx, file_hashes
 
 
 def software_versions() -> dict[str, str]:
-    import jax
-    import mujoco
-
     out = {
         "python": platform.python_version(),
         "numpy": np.__version__,
@@ -31,8 +31,6 @@ def software_versions() -> dict[str, str]:
         "jax": jax.__version__,
     }
     try:
-        from importlib.metadata import version
-
         out["mujoco-mjx"] = version("mujoco-mjx")
     except Exception:  # noqa: BLE001 - only informational
         pass

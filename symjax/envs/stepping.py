@@ -19,6 +19,7 @@ import dataclasses
 
 import numpy as np
 
+from symjax.act.execute import _partial_fn
 from symjax.sim.backends import Rollout
 from symjax.sim.scene import HOME_CTRL, Scene
 
@@ -76,8 +77,6 @@ def epilogue(carry: Carry, n_epilogue: int) -> np.ndarray:
     """The epilogue [B, n_epilogue, 7] that follows the chunks sent since home: open the gripper,
     lift the tool straight up and hold, from the last command (the planner's partial execution at
     t = every point sent)."""
-    from symjax.act.execute import _partial_fn
-
     ctrl = np.concatenate(carry.executed, axis=1)
     L = ctrl.shape[1]
     return np.array(_partial_fn(n_epilogue)(ctrl, np.full(len(ctrl), L, np.int32))[:, L:])

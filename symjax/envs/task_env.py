@@ -20,12 +20,16 @@ from __future__ import annotations
 import dataclasses
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium import spaces
 
 from symjax.act.tasks import Tests, stacked, task1_tests, task2_tests
 from symjax.config import Config, get_config
 from symjax.envs.stepping import at_home, release, run_chunk
+from symjax.sim.backends import make_engine
+from symjax.sim.depth import depth_images
+from symjax.sim.scene import build_scene
 
 CONTINUE, RELEASE, HOME = 0, 1, 2  # the values of the action's "end"
 
@@ -73,8 +77,6 @@ class TaskEnv(gym.Env):
         backend: str = "cpu",
         depth: bool = False,
     ):
-        from symjax.sim.scene import build_scene
-
         if task not in (1, 2):
             raise ValueError(f"task must be 1 or 2, got {task!r}")
         self.cfg = cfg if cfg is not None else get_config(preset)
@@ -126,9 +128,6 @@ class TaskEnv(gym.Env):
         return self._tests[seed]
 
     def _engine(self, height):
-        from symjax.sim.backends import make_engine
-        from symjax.sim.scene import build_scene
-
         if height not in self._engines:
             scene = build_scene(self.obj, height)
             self._engines[height] = (scene, make_engine(scene, self.cfg.sim.n_sub, self.backend))
@@ -200,8 +199,6 @@ class TaskEnv(gym.Env):
         return float(np.linalg.norm(self.object_pos() - aim))
 
     def _obs(self) -> dict:
-        import mujoco
-
         m, c = self.scene.m, self._carry
         q = self.scene.obj_qpos
         d = mujoco.MjData(m)
@@ -224,8 +221,6 @@ class TaskEnv(gym.Env):
             "points_sent": c.points,
         }
         if self.depth:
-            from symjax.sim.depth import depth_images
-
             s = self.cfg.sim
             obs["depth"] = depth_images(
                 self.scene, c.qpos, s.camera_height, s.depth_size, s.camera_fovy

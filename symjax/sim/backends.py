@@ -20,6 +20,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Literal
 
+import jax
+
 from symjax.sim.engine_base import BackendError, Rollout, expand_ctrl
 from symjax.sim.engine_cpu import CpuEngine
 from symjax.sim.engine_mjx import OVERFLOWS, WARP_GRAPHS, MjxEngine
@@ -46,12 +48,11 @@ BACKENDS = ("auto", "cpu", "mjx", "mjx-warp")
 def resolve_backend(name: str) -> Backend:
     """auto -> mjx when JAX sees a GPU, else cpu."""
     if name == "auto":
-        import jax
-
         return "mjx" if any(d.platform == "gpu" for d in jax.devices()) else "cpu"
     if name not in BACKENDS:
         raise BackendError(f"unknown backend {name!r}: choose {', '.join(BACKENDS)}")
     if name == "mjx-warp":
+        # lazy: warp-lang is optional (.[warp]); without it this import prints two warnings
         from mujoco.mjx import warp as mjx_warp
 
         if not mjx_warp.WARP_INSTALLED:

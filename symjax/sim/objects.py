@@ -10,6 +10,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from symjax.validate import MAX_OBJECT
+
 MJCF_DIR = Path(__file__).resolve().parents[2] / "mjcf"
 SEEN = ("ball", "cube", "block_x", "block_y", "block_z")
 NOVEL = ("torus", "t_block", "cylinder", "u_block", "wide_block")
@@ -132,8 +134,6 @@ def object_extent(spec: mujoco.MjSpec) -> np.ndarray:
 
 def _check_size(spec: mujoco.MjSpec, path: Path) -> None:
     """The object fits in the camera's view of the table and under the gripper's approach."""
-    from symjax.validate import MAX_OBJECT
-
     ext = object_extent(spec)
     if max(ext[0], ext[1]) > MAX_OBJECT[0] or ext[2] > MAX_OBJECT[1]:
         raise ObjectError(

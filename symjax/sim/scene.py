@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 from pathlib import Path
 
 import mujoco
@@ -150,6 +151,8 @@ def build_scene(obj: str | ObjectSpec, target_height: float | None = None) -> Sc
 
 def check_mjx(scene: Scene) -> None:
     """Raise SceneError (not a deep JAX traceback) when MJX cannot take this scene."""
+    # lazy: mujoco.mjx imports JAX and MuJoCo Warp, whose absence (warp-lang is optional) it
+    # reports on stdout at import
     from mujoco import mjx
 
     try:
@@ -162,7 +165,6 @@ def file_hashes(objects) -> dict[str, str]:
     """sha256 of every MJCF file the recordings of `objects` depend on (the world, the arm and
     each object's file), keyed by file name or object name: a dataset records them so that an
     edited file cannot be resumed into it."""
-    import hashlib
 
     def sha(path: Path) -> str:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import jax
 import numpy as np
+from mujoco import mjx
 
 _NAME_FIELDS = ("names", "_sizes")  # plus every name_*adr
 
@@ -31,10 +32,10 @@ def _normalised(mx, first):
     return mx.replace(**repl)
 
 
-def groups(mxs: Sequence) -> list[list[int]]:
+def groups(mxs: Sequence[mjx.Model]) -> list[list[int]]:
     """Indices of `mxs` (MJX models) partitioned into runs that can share one compiled rollout,
     in first-seen order."""
-    out: list[tuple[object, list[int]]] = []
+    out: list[tuple[mjx.Model, list[int]]] = []
     for i, mx in enumerate(mxs):
         for first, members in out:
             if _compatible(_normalised(mx, mxs[members[0]]), first):

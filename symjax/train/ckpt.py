@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import jax
@@ -104,8 +105,6 @@ def _conform(template, saved, where: str):
 
 def save_arrays(path: str | Path, tree) -> Path:
     """A tree of arrays as one .npz (no pickle), each leaf under its path ('a/0/b'); atomic."""
-    import os
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
