@@ -11,7 +11,7 @@ from pathlib import Path
 
 import tyro
 
-from symjax.act.agent import AgentError, read_agent_config
+from symjax.act.agent_meta import AgentError, read_agent_config
 from symjax.cli_args import build_parser
 from symjax.config import PRESETS, Config, get_config
 from symjax.io import write_json

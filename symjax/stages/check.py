@@ -10,8 +10,7 @@ import json
 import math
 from pathlib import Path
 
-from symjax.stages.oracle import METHODS
-from symjax.stages.results import summary_problems, table_problems
+from symjax.stages.results import METHODS, ORACLE_METHODS, summary_problems, table_problems
 
 REQUIRED = ("schema_version", "preset", "backend", "device", "timing_s")
 FULL_RUN = (
@@ -35,8 +34,10 @@ def problems(res: dict, full: bool = True) -> list[str]:
     for v, p in res.get("effect_error_pvalues", {}).items():
         if not 0 <= p <= 1:
             out.append(f"effect_error_pvalues.{v} = {p} is no probability")
-    out += table_problems("", res, ("ours", "diffusion_policy", "visual"))
-    out += table_problems("oracle_ceiling_stats.", res.get("oracle_ceiling_stats", {}), METHODS)
+    out += table_problems("", res, METHODS)
+    out += table_problems(
+        "oracle_ceiling_stats.", res.get("oracle_ceiling_stats", {}), ORACLE_METHODS
+    )
     out += table_problems("do_nothing.", res.get("do_nothing", {}), None)
     for task, objs in res.get("task_pvalues", {}).items():
         out += [f"task_pvalues.{task}.{o} = {p}" for o, p in objs.items() if not 0 <= p <= 1]

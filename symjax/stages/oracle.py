@@ -20,11 +20,11 @@ from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
 from symjax.io import write_json
 from symjax.sim.scene import build_scene
-from symjax.stages.results import TaskTable
+from symjax.stages.results import ORACLE_METHODS, TaskTable
 from symjax.train.data import make_splits
 from symjax.train.evaluate import symbols
 
-METHODS = ("ik", "oracle")
+METHODS = ORACLE_METHODS
 
 
 def oracle_agents(cfg: Config, ds, agent) -> dict:
