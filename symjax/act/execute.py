@@ -17,6 +17,7 @@ import numpy as np
 from symjax.config import Config
 from symjax.library import EffectLibrary
 from symjax.planning.astar import PlanParams, PlanResult, plan, resolve_engine
+from symjax.sim.engine_mjx import MjxEngine
 from symjax.sim.scene import HOME_CTRL, Scene
 
 
@@ -91,6 +92,169 @@ def needs_replan(measured: np.ndarray, expected: np.ndarray, delta: float) -> bo
     return bool(np.linalg.norm(np.asarray(measured) - np.asarray(expected)) > delta)
 
 
+@dataclasses.dataclass
+class Job:
+    """A batch of tests for `execute_jobs`: rows start_qpos [B, nq] / goals [B, 3] on `scene`,
+    scene `which` of `engine`, planned with object symbol z_o over `library` and executed by
+    `controller`; params: per test, the planner's settings (default: cfg.plan's for all)."""
+
+    scene: Scene
+    engine: object
+    controller: object
+    library: EffectLibrary
+    z_o: int
+    start_qpos: np.ndarray
+    goals: np.ndarray
+    params: list | None = None
+    which: int = 0
+
+
+def _partial(n_epilogue: int, traj: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Partial executions [n, T + epilogue, 7] of trajectories traj [n, T, 7] cut at t [n].
+    XLA's vmapped epilogue IK rounds differently at different batch sizes (up to ~5e-7 rad), so
+    execute_jobs calls this once per job with that job's active tests: each row is computed in a
+    batch of the same size as when every scene ran alone, and the results do not depend on which
+    jobs step together."""
+    return np.asarray(_partial_fn(n_epilogue)(np.asarray(traj, np.float32), t))
+
+
+def execute_jobs(
+    cfg: Config,
+    jobs: list[Job],
+    on_finished: Callable[[int], None] | None = None,
+    run_idle: bool | None = None,
+) -> list[list[Episode]]:
+    """Plan and execute every test of every job, all stepping together: per step one controller
+    call per distinct controller (z_o per row) and one physics run per distinct engine (each row
+    on its job's scene). on_finished(k) is told each time k more episodes have nothing left to
+    execute (progress). run_idle: also run the tests that are done, holding still (MJX engines
+    always do, to see one batch shape; their results are discarded). Returns, per job, one
+    Episode per test."""
+    episodes, qpos, plans = [], [], []
+    for job in jobs:
+        per_test = job.params or [PlanParams.from_config(cfg.plan)] * len(job.start_qpos)
+        E, allowed = job.library.for_object(job.z_o), job.library.allowed(job.z_o)
+        q = job.scene.obj_qpos
+        qpos.append(np.array(job.start_qpos, np.float64))
+        plans.append((E, allowed, per_test))
+        eps = []
+        for b in range(len(qpos[-1])):
+            p0 = qpos[-1][b, q : q + 3].copy()
+            times: list = []
+            first = safe_plan(E, allowed, p0, job.goals[b], per_test[b], times)
+            ep = Episode(job.goals[b], first, z_o=job.z_o, plans=[(0, None, first)], plan_ms=times)
+            ep.positions.append(p0)
+            ep.predicted.append(p0)
+            eps.append(ep)
+        episodes.append(eps)
+    everyone = {(j, i) for j, eps in enumerate(episodes) for i in range(len(eps))}
+    finished: set = set()
+
+    def tell(done: set) -> None:
+        if on_finished is not None and done - finished:
+            on_finished(len(done - finished))
+        finished.update(done)
+
+    for k in range(cfg.plan.d_max):
+        for j, eps in enumerate(episodes):  # drift check, then replan with the depth that is left
+            E, allowed, per_test = plans[j]
+            for b, ep in enumerate(eps):
+                if (
+                    k > 0
+                    and ep.next_step() is not None
+                    and needs_replan(ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta)
+                ):
+                    drift = float(np.linalg.norm(ep.final - ep.plan.positions[ep.cursor]))
+                    left = dataclasses.replace(per_test[b], d_max=cfg.plan.d_max - k)
+                    ep.plan = safe_plan(E, allowed, ep.final, ep.goal, left, ep.plan_ms)
+                    ep.cursor = 0
+                    ep.plans.append((k, drift, ep.plan))
+                    ep.replans += 1
+        active = [(j, i) for j, eps in enumerate(episodes) for i, ep in enumerate(eps)
+                  if ep.next_step() is not None]  # fmt: skip
+        tell(everyone - set(active))
+        if not active:
+            break
+        steps = {a: episodes[a[0]][a[1]].next_step() for a in active}
+        ctrl = _controls(cfg, jobs, episodes, active, steps)
+        for engine_jobs in _by_identity(range(len(jobs)), lambda j: jobs[j].engine):
+            engine = jobs[engine_jobs[0]].engine
+            idle = run_idle if run_idle is not None else isinstance(engine, MjxEngine)
+            _step_physics(jobs, engine_jobs, episodes, qpos, steps, ctrl, idle)
+    tell(everyone)  # the depth ran out for those still going
+    return episodes
+
+
+def _by_identity(items, key) -> list[list]:
+    """items grouped by the identity of key(item), in order of first appearance."""
+    groups: dict = {}
+    for x in items:
+        groups.setdefault(id(key(x)), []).append(x)
+    return list(groups.values())
+
+
+def _controls(cfg: Config, jobs, episodes, active, steps) -> dict:
+    """{(job, test): partial execution [T + epilogue, 7]} of every active test's next step: one
+    controller call per distinct controller (the CNMP's rows do not depend on the batch), one
+    partial-execution call per job."""
+    traj = {}
+    for rows in _by_identity(active, lambda a: jobs[a[0]].controller):
+        z_o = np.array([jobs[j].z_o for j, _ in rows])
+        z_a = np.array([steps[a][0] for a in rows])
+        p_now = np.stack([episodes[j][i].final for j, i in rows])
+        out = jobs[rows[0][0]].controller.trajectory(z_o, z_a, p_now, HOME_CTRL)  # [n, T, 7]
+        traj.update(zip(rows, np.asarray(out, np.float32), strict=True))
+    ctrl = {}
+    for rows in _by_identity(active, lambda a: jobs[a[0]]):  # per job: see _partial
+        t = np.array([steps[a][1] for a in rows])
+        cut = _partial(cfg.sim.epilogue_points, np.stack([traj[a] for a in rows]), t)
+        ctrl.update(zip(rows, cut, strict=True))
+    return ctrl
+
+
+def _step_physics(jobs, members, episodes, qpos, steps, ctrl, idle: bool) -> None:
+    """One physics run of the active tests (`idle`: of every test, the others holding still) of
+    the jobs `members` (one engine), from their last qpos with the arm at home. Records the step
+    on the active episodes. Rows are independent, so which others run changes no result."""
+    width = next(iter(ctrl.values())).shape
+    starts, fulls, which = [], [], []
+    for j in members:
+        scene, n = jobs[j].scene, len(qpos[j])
+        start = np.tile(scene.home_qpos(), (n, 1))  # arm at home; object and target copied in
+        for part in (scene.obj_qpos, scene.target_qpos):
+            if part is not None:
+                start[:, part : part + 7] = qpos[j][:, part : part + 7]
+        full = np.broadcast_to(HOME_CTRL, (n,) + width).copy()
+        for i in range(n):
+            if (j, i) in ctrl:
+                full[i] = ctrl[(j, i)]
+        starts.append(start)
+        fulls.append(full)
+        which.append(np.full(n, jobs[j].which, np.int64))
+    start, full, which = np.concatenate(starts), np.concatenate(fulls), np.concatenate(which)
+    keys = [(j, i) for j in members for i in range(len(qpos[j]))]
+    run = np.array([idle or key in ctrl for key in keys])
+    start, full, which = start[run], full[run], which[run]
+    ran = [key for key, r in zip(keys, run, strict=True) if r]
+    row = {key: r for r, key in enumerate(ran)}  # (job, test) -> its row in this run
+    engine = jobs[members[0]].engine
+    # stand-in engines of one scene need not take `which`
+    roll = engine.run(start, full) if not which.any() else engine.run(start, full, which=which)
+    for j in members:
+        q = jobs[j].scene.obj_qpos
+        for i in range(len(qpos[j])):
+            if (j, i) not in ctrl:
+                continue
+            ep, r = episodes[j][i], row[(j, i)]
+            qpos[j][i] = roll.qpos[r]
+            ep.positions.append(np.asarray(roll.qpos[r, q : q + 3], np.float64))
+            ep.predicted.append(ep.plan.positions[ep.cursor + 1])
+            ep.executed.append(tuple(int(x) for x in steps[(j, i)]))
+            ep.start_qpos.append(start[r].copy())
+            ep.ctrls.append(ctrl[(j, i)].copy())
+            ep.cursor += 1
+
+
 def execute(
     cfg: Config,
     scene: Scene,
@@ -107,70 +271,8 @@ def execute(
     batch stepping together through the physics engine. params: per test, the planner's settings
     (obstacles, goal segment; default: cfg.plan's for all). on_finished(k) is told each time k
     more episodes have nothing left to execute (progress). Returns one Episode per test."""
-    per_test = params or [PlanParams.from_config(cfg.plan)] * len(start_qpos)
-    E, allowed = library.for_object(z_o), library.allowed(z_o)
-    q = scene.obj_qpos
-    qpos = np.array(start_qpos, np.float64)
-    episodes = []
-    for b in range(len(qpos)):
-        p0 = qpos[b, q : q + 3].copy()
-        times: list = []
-        first = safe_plan(E, allowed, p0, goals[b], per_test[b], times)
-        ep = Episode(goals[b], first, z_o=z_o, plans=[(0, None, first)], plan_ms=times)
-        ep.positions.append(p0)
-        ep.predicted.append(p0)
-        episodes.append(ep)
-    partial = _partial_fn(cfg.sim.epilogue_points)
-    home = scene.home_qpos()  # arm at home; object and target parts are copied in per step
-    finished: set[int] = set()
-
-    def tell(done: set[int]) -> None:
-        if on_finished is not None and done - finished:
-            on_finished(len(done - finished))
-        finished.update(done)
-
-    for k in range(cfg.plan.d_max):
-        for b, ep in enumerate(episodes):  # drift check, then replan with the depth that is left
-            if (
-                k > 0
-                and ep.next_step() is not None
-                and needs_replan(ep.final, ep.plan.positions[ep.cursor], cfg.plan.drift_delta)
-            ):
-                drift = float(np.linalg.norm(ep.final - ep.plan.positions[ep.cursor]))
-                left = dataclasses.replace(per_test[b], d_max=cfg.plan.d_max - k)
-                ep.plan, ep.cursor = safe_plan(E, allowed, ep.final, ep.goal, left, ep.plan_ms), 0
-                ep.plans.append((k, drift, ep.plan))
-                ep.replans += 1
-        active = [i for i, ep in enumerate(episodes) if ep.next_step() is not None]
-        tell(set(range(len(episodes))) - set(active))
-        if not active:
-            break
-        steps = [episodes[i].next_step() for i in active]
-        z_a = np.array([s[0] for s in steps])
-        t = np.array([s[1] for s in steps])
-        p_now = np.stack([episodes[i].final for i in active])
-        traj = controller.trajectory(z_o, z_a, p_now, HOME_CTRL)  # [nA, T, 7]
-        ctrl = np.asarray(partial(np.asarray(traj, np.float32), t))
-        # every episode runs (inactive ones hold still) so MJX sees one batch shape
-        full = np.broadcast_to(HOME_CTRL, (len(qpos),) + ctrl.shape[1:]).copy()
-        full[active] = ctrl
-        start = np.tile(home, (len(qpos), 1))
-        start[:, q : q + 7] = qpos[:, q : q + 7]
-        if scene.target_qpos is not None:
-            tq = scene.target_qpos
-            start[:, tq : tq + 7] = qpos[:, tq : tq + 7]
-        roll = engine.run(start, full)
-        for j, i in enumerate(active):
-            ep = episodes[i]
-            qpos[i] = roll.qpos[i]
-            ep.positions.append(np.asarray(roll.qpos[i, q : q + 3], np.float64))
-            ep.predicted.append(ep.plan.positions[ep.cursor + 1])
-            ep.executed.append(tuple(int(x) for x in steps[j]))
-            ep.start_qpos.append(start[i].copy())
-            ep.ctrls.append(ctrl[j].copy())
-            ep.cursor += 1
-    tell(set(range(len(episodes))))  # the depth ran out for those still going
-    return episodes
+    job = Job(scene, engine, controller, library, z_o, start_qpos, goals, params)
+    return execute_jobs(cfg, [job], on_finished)[0]
 
 
 def _cm(a, b) -> float:

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import dataclasses
 
 import numpy as np
 
-from symjax.act.execute import execute
-from symjax.act.tasks import task1_tests, task2_tests, task_params
+from symjax.act.engines import stage_engines
+from symjax.act.execute import Job, execute_jobs
+from symjax.act.tasks import stacked, task1_tests, task2_tests, task_params
 from symjax.config import Config
 from symjax.sim.backends import make_engine
 from symjax.sim.scene import build_scene
@@ -43,29 +45,44 @@ def _advance(k: int) -> None:
         bar.update(k)
 
 
+def scene_batches(cfg: Config, task: int, obj: str, n: int, seed: int):
+    """The n seeded tests of `task` on `obj`, split per scene (one per target height in Task 2)
+    -> (tests, rest_z, [(scene, rows [b] into tests, start qpos [b, nq])])."""
+    rest_z = build_scene(obj).rest_z
+    tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
+    heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))
+    out = []
+    for h in heights:
+        rows = np.arange(n) if h is None else np.nonzero(tests.target_height == h)[0]
+        scene = build_scene(obj, h)
+        qpos = [scene.home_qpos(tests.start[i], None if h is None else tests.target_xy[i])
+                for i in rows]  # fmt: skip
+        out.append((scene, rows, np.stack(qpos)))
+    return tests, rest_z, out
+
+
+def _scored(task: int, obj: str, tests, rest_z: float, episodes: list) -> dict:
+    """{task, object, episodes, tests, errors_cm [n] (Task 1) | success [n] bool (Task 2)}."""
+    final = np.stack([ep.final for ep in episodes])
+    out = {"task": task, "object": obj, "episodes": episodes, "tests": tests}
+    if task == 1:
+        out["errors_cm"] = 100 * np.linalg.norm(final - tests.goal, axis=1)
+    else:
+        out["success"] = stacked(final, tests, rest_z)
+    return out
+
+
 def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: str, run_batch):
     """The shared shell of every task runner: n seeded tests of `task` on `obj`, batched per scene
     (one scene per target height in Task 2), each batch executed by
     run_batch(scene, engine, qpos [B, nq], tests, rows [B], batch_index) -> episodes with `.final`
     (rows: the batch's indices into `tests`, whose goals it is to reach).
     -> {task, object, episodes, tests, errors_cm [n] (Task 1) | success [n] bool (Task 2)}."""
-    from symjax.act.tasks import stacked
-
-    rest_z = build_scene(obj).rest_z
-    tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
-    heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))
+    tests, rest_z, batches = scene_batches(cfg, task, obj, n, seed)
     episodes = [None] * n
-    for j, h in enumerate(heights):
-        rows = np.arange(n) if h is None else np.nonzero(tests.target_height == h)[0]
-        scene = build_scene(obj, h)
+    for j, (scene, rows, qpos) in enumerate(batches):
         engine = make_engine(scene, cfg.sim.n_sub, backend)
         try:
-            qpos = np.stack(
-                [
-                    scene.home_qpos(tests.start[i], None if h is None else tests.target_xy[i])
-                    for i in rows
-                ]
-            )
             bar = _BAR.get()
             counted = bar.n if bar is not None else 0
             eps = run_batch(scene, engine, qpos, tests, rows, j)
@@ -75,12 +92,68 @@ def run_episodes(cfg: Config, task: int, obj: str, n: int, seed: int, backend: s
             engine.close()
         for i, ep in zip(rows, eps, strict=True):
             episodes[i] = ep
-    final = np.stack([ep.final for ep in episodes])
-    out = {"task": task, "object": obj, "episodes": episodes, "tests": tests}
-    if task == 1:
-        out["errors_cm"] = 100 * np.linalg.norm(final - tests.goal, axis=1)
+    return _scored(task, obj, tests, rest_z, episodes)
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    """What one run_task call runs: n tests of `task` on `obj` seeded `seed`, planned with object
+    symbol z_o over `library` and executed by `controller`."""
+
+    task: int
+    obj: str
+    z_o: int
+    library: object
+    controller: object
+    n: int
+    seed: int
+
+
+BATCHING = ("stage", "scene")
+
+
+def run_specs(cfg: Config, specs: list[Spec], backend: str = "auto", batching: str = "stage"):
+    """Every spec's tests -> one run_task result per spec. batching "stage": all of them step
+    together (one execute_jobs call; the scenes of one state layout share a cached engine);
+    "scene": one execute call per spec and scene, each on an engine built for it, every test
+    running each step (the way the stages ran before). Both give the same results."""
+    if batching not in BATCHING:
+        raise ValueError(f"unknown batching {batching!r}: choose {', '.join(BATCHING)}")
+    made = [scene_batches(cfg, s.task, s.obj, s.n, s.seed) for s in specs]
+    jobs, where = [], []  # where: per job, (spec index, rows)
+    for k, (s, (tests, rest_z, batches)) in enumerate(zip(specs, made, strict=True)):
+        for scene, rows, qpos in batches:
+            params = task_params(cfg, tests, scene.half_extent, rest_z)
+            job = Job(scene, None, s.controller, s.library, s.z_o, qpos, tests.goal[rows],
+                      [params[i] for i in rows])  # fmt: skip
+            jobs.append(job)
+            where.append((k, rows))
+    if batching == "stage":
+        engines = stage_engines([job.scene for job in jobs], cfg.sim.n_sub, backend)
+        jobs = [
+            dataclasses.replace(job, engine=e, which=w)
+            for job, (e, w) in zip(jobs, engines, strict=True)
+        ]
+        done = execute_jobs(cfg, jobs, on_finished=_advance)
     else:
-        out["success"] = stacked(final, tests, rest_z)
+        done = []
+        for job in jobs:
+            engine = make_engine(job.scene, cfg.sim.n_sub, backend)
+            try:
+                one = [dataclasses.replace(job, engine=engine)]
+                done += execute_jobs(cfg, one, _advance, run_idle=True)
+            finally:
+                engine.close()
+    episodes = [[None] * s.n for s in specs]
+    for (k, rows), eps in zip(where, done, strict=True):
+        for i, ep in zip(rows, eps, strict=True):
+            episodes[k][i] = ep
+    out = []
+    for s, (tests, rest_z, _), eps in zip(specs, made, episodes, strict=True):
+        r = _scored(s.task, s.obj, tests, rest_z, eps)
+        r["z_o"] = s.z_o
+        r["replans"] = np.array([ep.replans for ep in eps])
+        out.append(r)
     return out
 
 
@@ -94,20 +167,56 @@ def run_task(
     n: int,
     seed: int,
     backend: str = "auto",
+    batching: str = "scene",
 ) -> dict:
     """n seeded tests of `task` on `obj` planned with object symbol z_o. Task 1 -> errors_cm [n];
     Task 2 -> success [n] bool. Also the episodes, for reports and figures."""
+    spec = Spec(task, obj, z_o, library, controller, n, seed)
+    return run_specs(cfg, [spec], backend, batching)[0]
 
-    def run_batch(scene, engine, qpos, tests, rows, _):
-        params = task_params(cfg, tests, scene.half_extent, scene.rest_z)
-        return execute(
-            cfg, scene, engine, controller, library, z_o, qpos, tests.goal[rows],
-            [params[i] for i in rows], on_finished=_advance,
-        )  # fmt: skip
 
-    out = run_episodes(cfg, task, obj, n, seed, backend, run_batch)
-    out["z_o"] = z_o
-    out["replans"] = np.array([ep.replans for ep in out["episodes"]])
+def run_stage(
+    cfg: Config,
+    agents: list[tuple],
+    backend: str = "auto",
+    tasks=(1, 2),
+    progress: bool = False,
+    batching: str = "stage",
+) -> list[dict]:
+    """run_tests for every (obj, z_o, library, controller) of `agents`, all their tests (every
+    run, task and object) executed together (`batching`: run_specs') -> one run_tests result
+    each, in order."""
+    n = cfg.plan.tests_per_object
+    specs = [
+        Spec(task, obj, z_o, lib, ctl, n, seed=run)
+        for obj, z_o, lib, ctl in agents
+        for run in range(cfg.plan.runs)
+        for task in tasks
+    ]
+    desc = f"tests {agents[0][0]}" if len(agents) == 1 else "tests"
+    with tests_progress(progress, len(specs) * n, desc):
+        results = iter(run_specs(cfg, specs, backend, batching))
+    out = []
+    for _ in agents:
+        o: dict = {"replans": [], "plan_ms": [], "episodes": {}}
+        for run in range(cfg.plan.runs):
+            for task in tasks:
+                r = next(results)
+                if task == 1:
+                    o.setdefault("task1_errors_cm", []).append(r["errors_cm"])
+                else:
+                    o.setdefault("task2_success", []).append(r["success"])
+                # a test whose first plan is empty executes no step: the robot did nothing
+                steps = [len(ep.executed) for ep in r["episodes"]]
+                o.setdefault(f"task{task}_steps", []).append(steps)
+                o["replans"] += r["replans"].tolist()
+                o["plan_ms"] += [t for ep in r["episodes"] for t in ep.plan_ms]
+                if run == 0:
+                    o["episodes"][task] = r["episodes"]
+        for key in ("task1_errors_cm", "task2_success", "task1_steps", "task2_steps"):
+            if key in o:
+                o[key] = np.stack(o[key])
+        out.append(o)
     return out
 
 
@@ -120,6 +229,7 @@ def run_tests(
     backend: str = "auto",
     tasks=(1, 2),
     progress: bool = False,
+    batching: str = "scene",
 ) -> dict:
     """Every run (seed 0..runs-1) of `cfg.plan.tests_per_object` tests of each task on `obj`
     (`progress`: a bar over them).
@@ -127,27 +237,8 @@ def run_tests(
     -> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool, "task1_steps" /
     "task2_steps": [runs, n] steps executed (0: the plan was empty), "replans": [f], "plan_ms": [f],
     "episodes": {task: episodes of run 0}} (task keys only for `tasks`)."""
-    out: dict = {"replans": [], "plan_ms": [], "episodes": {}}
-    n = cfg.plan.tests_per_object
-    with tests_progress(progress, cfg.plan.runs * len(tasks) * n, f"tests {obj}"):
-        for run in range(cfg.plan.runs):
-            for task in tasks:
-                r = run_task(cfg, task, obj, z_o, library, controller, n, seed=run, backend=backend)
-                if task == 1:
-                    out.setdefault("task1_errors_cm", []).append(r["errors_cm"])
-                else:
-                    out.setdefault("task2_success", []).append(r["success"])
-                # a test whose first plan is empty executes no step: the robot did nothing
-                steps = [len(ep.executed) for ep in r["episodes"]]
-                out.setdefault(f"task{task}_steps", []).append(steps)
-                out["replans"] += r["replans"].tolist()
-                out["plan_ms"] += [t for ep in r["episodes"] for t in ep.plan_ms]
-                if run == 0:
-                    out["episodes"][task] = r["episodes"]
-    for key in ("task1_errors_cm", "task2_success", "task1_steps", "task2_steps"):
-        if key in out:
-            out[key] = np.stack(out[key])
-    return out
+    agents = [(obj, z_o, library, controller)]
+    return run_stage(cfg, agents, backend, tasks, progress, batching)[0]
 
 
 def outcome(cfg: Config, res: dict, i: int, short: bool = False) -> tuple[bool, str]:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symjax.act.run_tasks import object_symbol, run_tests
+from symjax.act.run_tasks import object_symbol, run_stage
 from symjax.config import Config
 from symjax.io import write_json
 from symjax.stages import paper
@@ -22,17 +22,26 @@ from symjax.stages.stats import summary
 
 
 def main(
-    cfg: Config, agent, out: str | Path, backend: str = "auto", progress: bool = False
+    cfg: Config,
+    agent,
+    out: str | Path,
+    backend: str = "auto",
+    progress: bool = False,
+    batching: str = "stage",
 ) -> dict:
     """Tasks 1 and 2 on every task object with the loaded `agent` -> out/results.json
-    (`progress`: a bar over each object's tests)."""
+    (`progress`: a bar over the tests; `batching`: run_tasks.run_specs', "stage": every test
+    of every object steps together)."""
     out = Path(out)
     t1, t2, detail, per_test = {}, {}, {}, {"task1": {}, "task2": {}}
     empty = {"task1": {}, "task2": {}}  # per object and run: tests whose plan was empty
     plan_ms, expansions = [], []
-    for obj in cfg.plan.task_objects:
-        z_o = object_symbol(agent.trained, obj, cfg)
-        r = run_tests(cfg, obj, z_o, agent.library, agent.controller, backend, progress=progress)
+    objs = cfg.plan.task_objects
+    agents = [
+        (o, object_symbol(agent.trained, o, cfg), agent.library, agent.controller) for o in objs
+    ]
+    results = run_stage(cfg, agents, backend, progress=progress, batching=batching)
+    for (obj, z_o, _, _), r in zip(agents, results, strict=True):
         t1[obj] = {"ours": summary(r["task1_errors_cm"].mean(axis=1))}
         t2[obj] = {"ours": summary(100.0 * r["task2_success"].mean(axis=1))}
         per_test["task1"][obj] = {"ours": r["task1_errors_cm"].round(3).tolist()}
