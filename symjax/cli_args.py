@@ -86,13 +86,18 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
         (("--partial",), dict(action="store_true", help="not every stage ran: no missing keys")),
     ], {}),
     # runs/bench, never over the committed results/bench
-    ("bench", "measure speed on this machine -> runs/bench/<machine>.json", "runs/bench", [
-        (("what",), dict(choices=["collect", "train", "plan", "all"])),
+    ("bench", "measure speed on this machine -> runs/bench/<machine>.json (eval: eval.json)",
+     "runs/bench", [
+        (("what",), dict(choices=["collect", "train", "plan", "eval", "all"], help="eval: "
+                         "episodes/s of the tasks stage, per-scene against stage batching")),
         (("--machine",), dict(default=None, help="name for the JSON file (default: derived)")),
         (("--batches",), dict(type=int, nargs="+", default=None)),
         (("--backends",), dict(nargs="+", default=None, choices=["cpu", "mjx", "mjx-warp"])),
         (("--sweep-only",), dict(action="store_true", help="skip timing the preset's dataset")),
-        (("--agent",), dict(default=None, help="plan: dir with library.npz (default: trained)")),
+        (("--agent",), dict(default=None, help="plan: dir with library.npz (default: trained); "
+                            "eval: agent folder (default: results/quick/plan/agent)")),
+        (("--tests",), dict(type=int, default=None, help="eval: tests per object and task "
+                            "(default: the agent's config)")),
         (("--data",), dict(default=None, help="plan: dataset to train a missing agent on")),
         (("--naive-tests",), dict(type=int, default=30, help="plan: tests for the naive A*")),
         (("--results",), dict(default=None, help="all: a results.json whose timing_s to add")),

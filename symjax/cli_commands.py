@@ -197,6 +197,7 @@ def bench(args, cfg: Config) -> None:
         args.what, cfg, Path(args.out), machine=args.machine, batches=args.batches,
         backends=args.backends, dataset=not args.sweep_only, agent=args.agent, data=args.data,
         naive_tests=args.naive_tests, results=args.results, progress=not args.quiet,
+        tests=args.tests,
     )  # fmt: skip
     print(res["markdown"])
 

@@ -109,13 +109,27 @@ class Job:
     which: int = 0
 
 
-def _partial(n_epilogue: int, traj: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Partial executions [n, T + epilogue, 7] of trajectories traj [n, T, 7] cut at t [n].
-    XLA's vmapped epilogue IK rounds differently at different batch sizes (up to ~5e-7 rad), so
-    execute_jobs calls this once per job with that job's active tests: each row is computed in a
-    batch of the same size as when every scene ran alone, and the results do not depend on which
-    jobs step together."""
-    return np.asarray(_partial_fn(n_epilogue)(np.asarray(traj, np.float32), t))
+# Rows of the partial execution per call when jobs step together. XLA's vmapped epilogue IK
+# rounds differently (up to ~5e-7 rad) once a batch is large enough to be split over threads
+# (here somewhere between 65 and 96 rows): in batches of up to 65 every row comes out the same
+# whatever the batch, so padding to 32 gives each row the value it had in its own scene's batch.
+PARTIAL_CHUNK = 32
+
+
+def _partial(n_epilogue: int, traj: np.ndarray, t: np.ndarray, chunk: int | None) -> np.ndarray:
+    """Partial executions [n, T + epilogue, 7] of trajectories traj [n, T, 7] cut at t [n]: in
+    one call (chunk None), else in calls of `chunk` rows padded (one compiled size)."""
+    fn = _partial_fn(n_epilogue)
+    traj = np.asarray(traj, np.float32)
+    if chunk is None:
+        return np.asarray(fn(traj, t))
+    out = []
+    for lo in range(0, len(traj), chunk):
+        x, tt = traj[lo : lo + chunk], t[lo : lo + chunk]
+        pad = chunk - len(x)
+        x = np.pad(x, ((0, pad), (0, 0), (0, 0)), mode="edge")
+        out.append(np.asarray(fn(x, np.pad(tt, (0, pad), mode="edge")))[: chunk - pad])
+    return np.concatenate(out)
 
 
 def execute_jobs(
@@ -123,13 +137,16 @@ def execute_jobs(
     jobs: list[Job],
     on_finished: Callable[[int], None] | None = None,
     run_idle: bool | None = None,
+    partial_chunk: int | None = PARTIAL_CHUNK,
 ) -> list[list[Episode]]:
     """Plan and execute every test of every job, all stepping together: per step one controller
     call per distinct controller (z_o per row) and one physics run per distinct engine (each row
     on its job's scene). on_finished(k) is told each time k more episodes have nothing left to
     execute (progress). run_idle: also run the tests that are done, holding still (MJX engines
-    always do, to see one batch shape; their results are discarded). Returns, per job, one
-    Episode per test."""
+    always do, to see one batch shape; their results are discarded). partial_chunk: rows per
+    partial-execution call (PARTIAL_CHUNK); a job with more active tests, or every job when
+    None, gets a call of its own, as when each scene ran alone. Returns, per job, one Episode per
+    test."""
     episodes, qpos, plans = [], [], []
     for job in jobs:
         per_test = job.params or [PlanParams.from_config(cfg.plan)] * len(job.start_qpos)
@@ -176,7 +193,7 @@ def execute_jobs(
         if not active:
             break
         steps = {a: episodes[a[0]][a[1]].next_step() for a in active}
-        ctrl = _controls(cfg, jobs, episodes, active, steps)
+        ctrl = _controls(cfg, jobs, episodes, active, steps, partial_chunk)
         for engine_jobs in _by_identity(range(len(jobs)), lambda j: jobs[j].engine):
             engine = jobs[engine_jobs[0]].engine
             idle = run_idle if run_idle is not None else isinstance(engine, MjxEngine)
@@ -193,10 +210,10 @@ def _by_identity(items, key) -> list[list]:
     return list(groups.values())
 
 
-def _controls(cfg: Config, jobs, episodes, active, steps) -> dict:
+def _controls(cfg: Config, jobs, episodes, active, steps, chunk: int | None) -> dict:
     """{(job, test): partial execution [T + epilogue, 7]} of every active test's next step: one
-    controller call per distinct controller (the CNMP's rows do not depend on the batch), one
-    partial-execution call per job."""
+    controller call per distinct controller (the CNMP's rows do not depend on the batch), the
+    partial executions in chunks (`_partial`, PARTIAL_CHUNK)."""
     traj = {}
     for rows in _by_identity(active, lambda a: jobs[a[0]].controller):
         z_o = np.array([jobs[j].z_o for j, _ in rows])
@@ -204,10 +221,13 @@ def _controls(cfg: Config, jobs, episodes, active, steps) -> dict:
         p_now = np.stack([episodes[j][i].final for j, i in rows])
         out = jobs[rows[0][0]].controller.trajectory(z_o, z_a, p_now, HOME_CTRL)  # [n, T, 7]
         traj.update(zip(rows, np.asarray(out, np.float32), strict=True))
+    per_job = _by_identity(active, lambda a: jobs[a[0]])
+    alone = [rows for rows in per_job if chunk is None or len(rows) > chunk]
+    shared = [a for rows in per_job if chunk is not None and len(rows) <= chunk for a in rows]
     ctrl = {}
-    for rows in _by_identity(active, lambda a: jobs[a[0]]):  # per job: see _partial
+    for rows, size in [(rows, None) for rows in alone] + [(shared, chunk)] * bool(shared):
         t = np.array([steps[a][1] for a in rows])
-        cut = _partial(cfg.sim.epilogue_points, np.stack([traj[a] for a in rows]), t)
+        cut = _partial(cfg.sim.epilogue_points, np.stack([traj[a] for a in rows]), t, size)
         ctrl.update(zip(rows, cut, strict=True))
     return ctrl
 

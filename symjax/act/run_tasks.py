@@ -141,7 +141,7 @@ def run_specs(cfg: Config, specs: list[Spec], backend: str = "auto", batching: s
             engine = make_engine(job.scene, cfg.sim.n_sub, backend)
             try:
                 one = [dataclasses.replace(job, engine=engine)]
-                done += execute_jobs(cfg, one, _advance, run_idle=True)
+                done += execute_jobs(cfg, one, _advance, run_idle=True, partial_chunk=None)
             finally:
                 engine.close()
     episodes = [[None] * s.n for s in specs]

@@ -12,7 +12,8 @@ from symjax.bench.collect import bench_collect, bench_dataset, machine_name
 from symjax.config import Config
 from symjax.io import write_json
 
-SECTIONS = ("collect", "train", "plan", "all")
+SECTIONS = ("collect", "train", "plan", "eval", "all")
+EVAL_AGENT = "results/quick/plan/agent"  # the shipped agent: what `bench eval` times by default
 STAGES = ("collect", "train", "cnmp", "plan", "execute", "total")
 
 
@@ -185,15 +186,27 @@ def run_bench(
     naive_tests: int = 30,
     results: str | Path | None = None,
     progress: bool = False,
+    tests: int | None = None,
 ) -> dict:
     """Measure `what` (collect | train | plan | all) and merge it into out/<machine>.json, keeping
-    the sections not measured this time; rewrite out/<machine>.md from the merged result."""
+    the sections not measured this time; rewrite out/<machine>.md from the merged result.
+    `eval` writes out/eval.json alone (`agent`, `tests` per object and task)."""
     import jax
 
     from symjax.sim.backends import resolve_backend
 
     if what not in SECTIONS:
         raise ValueError(f"unknown bench {what!r}: choose one of {', '.join(SECTIONS)}")
+    if what == "eval":
+        from symjax.bench.eval import bench_eval
+
+        over = {"plan": {"tests_per_object": tests}} if tests else None
+        backend = resolve_backend(cfg.collect.backend)
+        res = bench_eval(agent or EVAL_AGENT, backend, overrides=over)
+        res |= {"machine": machine or machine_name(), "cpus": os.cpu_count()}
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "eval.json", res, default=float)
+        return res
     machine = machine or machine_name()
     gpu = resolve_backend("auto") == "mjx"
     path = out / f"{machine}.json"

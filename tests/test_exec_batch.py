@@ -1,0 +1,83 @@
+"""Stage batching (every object, task and target height stepping together) gives the per-scene
+batching's results test by test; `symjax bench eval` times both."""
+
+import dataclasses
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def small_agent(debug_cfg, tmp_path_factory):
+    """A random-weight agent (tests/agent_folder.py) and a debug config with 3 tests per task
+    (several target heights in Task 2) on two objects, 2 steps at most."""
+    from agent_folder import random_agent
+
+    from symjax.act.agent import load_agent
+
+    plan = dataclasses.replace(
+        debug_cfg.plan, tests_per_object=3, task_objects=("cube", "block_x"), d_max=2
+    )
+    cfg = dataclasses.replace(debug_cfg, plan=plan)
+    path = random_agent(cfg, tmp_path_factory.mktemp("agent") / "agent")
+    return cfg, path, load_agent(path)
+
+
+def test_stage_batching_equals_scene_batching_test_by_test(small_agent):
+    """Same plans, steps and final positions bit for bit: C MuJoCo runs every row alone, the CNMP's
+    rows do not depend on the batch, and the partial executions are computed in batches whose
+    rows come out as in each scene's own batch (execute.PARTIAL_CHUNK)."""
+    from symjax.act.run_tasks import run_stage
+
+    cfg, _, agent = small_agent
+    agents = [(o, z, agent.library, agent.controller) for o, z in (("cube", 0), ("block_x", 1))]
+    old = run_stage(cfg, agents, "cpu", batching="scene")
+    new = run_stage(cfg, agents, "cpu", batching="stage")
+    heights = {float(ep.goal[2]) for ep in old[0]["episodes"][2]}
+    assert len(heights) > 1  # Task 2's tests span several scenes
+    steps = 0
+    for a, b in zip(old, new, strict=True):
+        np.testing.assert_array_equal(a["task1_errors_cm"], b["task1_errors_cm"])
+        np.testing.assert_array_equal(a["task2_success"], b["task2_success"])
+        assert a["replans"] == b["replans"]
+        for task in (1, 2):
+            for x, y in zip(a["episodes"][task], b["episodes"][task], strict=True):
+                assert x.executed == y.executed
+                np.testing.assert_array_equal(np.stack(x.positions), np.stack(y.positions))
+                if x.ctrls:
+                    np.testing.assert_array_equal(np.stack(x.ctrls), np.stack(y.ctrls))
+                steps += len(x.executed)
+    assert steps > 0  # something was executed
+
+
+def test_partial_chunks_give_every_row_its_own_batchs_value(debug_cfg):
+    """The partial execution of a row, computed in a padded chunk of PARTIAL_CHUNK rows, equals
+    the one computed in a batch of its own size (as each scene's batch did)."""
+    from symjax.act.execute import PARTIAL_CHUNK, _partial
+    from symjax.sim.scene import HOME_CTRL
+
+    rng = np.random.default_rng(0)
+    T = debug_cfg.sim.T
+    traj = (HOME_CTRL + rng.normal(0, 0.2, (11, T, 7))).astype(np.float32)
+    t = rng.integers(1, T + 1, 11)
+    n_epi = debug_cfg.sim.epilogue_points
+    chunked = _partial(n_epi, traj, t, PARTIAL_CHUNK)
+    for lo, hi in ((0, 3), (3, 8), (8, 11)):
+        np.testing.assert_array_equal(chunked[lo:hi], _partial(n_epi, traj[lo:hi], t[lo:hi], None))
+
+
+@pytest.mark.slow
+def test_cli_bench_eval(small_agent, tmp_path):
+    """`symjax bench eval` through the console script: both modes, identical results, eval.json."""
+    _, path, _ = small_agent
+    out = tmp_path / "bench"
+    cmd = ["symjax", "bench", "eval", "--agent", str(path), "--tests", "2", "--out", str(out),
+           "--backend", "cpu", "--quiet"]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((out / "eval.json").read_text())
+    assert res["identical"] and res["tests_compared"] > 0
+    for mode in ("scene", "stage"):
+        assert all(p["episodes_per_s"] > 0 for p in res[mode]["passes"])
