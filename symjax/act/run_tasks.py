@@ -1,4 +1,4 @@
-"""Task 1 / Task 2 on one object: tests, object symbol, batched execution, errors and successes."""
+"""Task 1 / Task 2 runners: tests, object symbol, execution per scene or per stage, scores."""
 
 from __future__ import annotations
 
