@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symjax.act.run_tasks import object_symbol, run_tests
+from symjax.act.run_tasks import object_symbol, run_stage
 from symjax.config import Config
 from symjax.io import write_json
 from symjax.stages import paper
@@ -21,16 +21,25 @@ from symjax.stages.results import TaskTable
 
 
 def main(
-    cfg: Config, agent, out: str | Path, backend: str = "auto", progress: bool = False
+    cfg: Config,
+    agent,
+    out: str | Path,
+    backend: str = "auto",
+    progress: bool = False,
+    batching: str = "stage",
 ) -> dict:
     """Tasks 1 and 2 on every task object with the loaded `agent` -> out/results.json
-    (`progress`: a bar over each object's tests)."""
+    (`progress`: a bar over the tests; `batching`: run_tasks.run_specs', "stage": every test
+    of every object steps together)."""
     out = Path(out)
     table, detail = TaskTable(), {}
     plan_ms, expansions = [], []
-    for obj in cfg.plan.task_objects:
-        z_o = object_symbol(agent.trained, obj, cfg)
-        r = run_tests(cfg, obj, z_o, agent.library, agent.controller, backend, progress=progress)
+    objs = cfg.plan.task_objects
+    agents = [
+        (o, object_symbol(agent.trained, o, cfg), agent.library, agent.controller) for o in objs
+    ]
+    results = run_stage(cfg, agents, backend, progress=progress, batching=batching)
+    for (obj, z_o, _, _), r in zip(agents, results, strict=True):
         table.add(obj, "ours", r)
         plan_ms += r["plan_ms"]
         expansions += [e.plan.expansions for eps in r["episodes"].values() for e in eps]
