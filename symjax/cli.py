@@ -16,6 +16,7 @@ from symjax.cli_args import build_parser
 from symjax.config import PRESETS, Config, get_config
 from symjax.io import write_json
 from symjax.lock import hold
+from symjax.validate import check_values
 
 __all__ = ["build_parser", "main", "resolve_config"]
 
@@ -80,8 +81,7 @@ def _preset_named(argv: list[str]) -> str:
     return "quick"
 
 
-def _run(args: argparse.Namespace, overrides: list[str], commands) -> int:
-    cfg = resolve_config(args, overrides)
+def _run(args: argparse.Namespace, cfg: Config, commands) -> int:
     if args.out is None and args.out_template is not None:
         args.out = args.out_template.format(preset=cfg.preset)
     if args.command != "check":
@@ -99,6 +99,13 @@ def main(argv: list[str] | None = None) -> int:
     bad = [o for o in overrides if o.startswith("--") and "." not in o.split("=")[0]]
     if bad:
         parser.error(f"unrecognised arguments: {' '.join(bad)}")
+    try:  # a refused value needs no JAX: checked before the commands load
+        cfg = resolve_config(args, overrides)
+        if args.command != "check":
+            check_values(cfg)
+    except (AgentError, ValueError) as exc:
+        print(f"symjax {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     # lazy: the commands import every stage (JAX, Flax, MuJoCo), which --help and a refused flag
     # need not wait for
     from symjax import cli_commands as commands
@@ -106,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
 
     use_compilation_cache()
     try:
-        return _run(args, overrides, commands)
+        return _run(args, cfg, commands)
     except commands.ERRORS as exc:
         print(f"symjax {args.command}: error: {exc}", file=sys.stderr)
         return 2
