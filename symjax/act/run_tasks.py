@@ -10,6 +10,7 @@ import numpy as np
 
 from symjax.act.engines import stage_engines
 from symjax.act.execute import Job, execute_jobs
+from symjax.act.records import episode_records
 from symjax.act.tasks import stacked, task1_tests, task2_tests, task_params
 from symjax.config import Config
 from symjax.sim.backends import make_engine
@@ -221,6 +222,7 @@ def run_stage(
                 o.setdefault(f"task{task}_steps", []).append(steps)
                 o["replans"] += r["replans"].tolist()
                 o["plan_ms"] += [t for ep in r["episodes"] for t in ep.plan_ms]
+                o.setdefault("records", []).extend(episode_records(r, run))
                 if run == 0:
                     o["episodes"][task] = r["episodes"]
         for key in ("task1_errors_cm", "task2_success", "task1_steps", "task2_steps"):
@@ -246,7 +248,8 @@ def run_tests(
 
     -> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool, "task1_steps" /
     "task2_steps": [runs, n] steps executed (0: the plan was empty), "replans": [f], "plan_ms": [f],
-    "episodes": {task: episodes of run 0}} (task keys only for `tasks`)."""
+    "episodes": {task: episodes of run 0}, "records": every test's record (act.records)} (task
+    keys only for `tasks`)."""
     agents = [(obj, z_o, library, controller)]
     return run_stage(cfg, agents, backend, tasks, progress, batching)[0]
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from symjax.act.records import episode_records, read_records, with_method, write_records
 from symjax.act.run_tasks import tests_progress
 from symjax.baselines.dp_plot import plot_learning_curve, read_metrics
 from symjax.baselines.dp_tasks import n_chunks, run_dp_task
@@ -26,6 +27,13 @@ from symjax.stages import paper
 from symjax.stages.results import TaskTable
 
 METHOD = "diffusion_policy"
+TESTS = "tests.jsonl"  # every test's record (act.records): start, goal, final, score
+
+
+def _old_records(out: Path) -> list[dict]:
+    """The records of an earlier run into `out` (its other objects are kept)."""
+    path = out / TESTS
+    return read_records(path) if path.exists() else []
 
 
 def main(
@@ -64,6 +72,7 @@ def main(
     }
     previous = read_json(out / "results.json", {})  # a run of other objects is kept
     table, detail, done = TaskTable.from_json(previous), {}, []
+    records = [r for r in _old_records(out) if r["object"] not in names.values()]
     timing = {"train": t_train}
     res: dict = {}
     for obj in todo:
@@ -78,6 +87,8 @@ def main(
                 )
                 errs.append(r1["errors_cm"])
                 succs.append(r2["success"])
+                for r in (r1, r2):
+                    records += with_method(episode_records(r, run), METHOD)
                 if run == 0:
                     detail[names[obj]] = {
                         "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
@@ -111,5 +122,6 @@ def main(
             "objects_done": done,
             "detail": detail,
         }
+        write_records(out / TESTS, records)
         write_json(out / "results.json", res)
     return res

@@ -16,6 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from symjax.act.oracle import IkController, data_library, symbol_table
+from symjax.act.records import with_method, write_records
 from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
 from symjax.io import write_json
@@ -25,6 +26,7 @@ from symjax.train.data import make_splits
 from symjax.train.evaluate import symbols
 
 METHODS = ORACLE_METHODS
+TESTS = "oracle_tests.jsonl"  # every test's record (act.records)
 
 
 def oracle_agents(cfg: Config, ds, agent) -> dict:
@@ -53,7 +55,7 @@ def main(
     -> out/oracle_results.json."""
     out = Path(out)
     parts = oracle_agents(cfg, ds, agent)
-    results = TaskTable()
+    results, records = TaskTable(), []
     for obj in cfg.plan.task_objects:
         half = build_scene(obj).half_extent
         visual = object_symbol(agent.trained, obj, cfg)
@@ -65,6 +67,7 @@ def main(
         for method, (z_o, lib, ctl) in runs.items():
             r = run_tests(cfg, obj, z_o, lib, ctl, backend, progress=progress)
             results.add(obj, method, r)
+            records += with_method(r["records"], method)
             if progress:
                 e1 = results.tables["task1_error_cm"][obj][method]["mean"]
                 s2 = results.tables["task2_success_pct"][obj][method]["mean"]
@@ -79,5 +82,6 @@ def main(
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
     }
+    write_records(out / TESTS, records)
     write_json(out / "oracle_results.json", res)
     return res

@@ -13,11 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from symjax.act.records import with_method, write_records
 from symjax.act.run_tasks import object_symbol, run_stage
 from symjax.config import Config
 from symjax.io import write_json
 from symjax.stages import paper
 from symjax.stages.results import TaskTable
+
+TESTS = "tests.jsonl"  # every test's record (act.records), beside results.json
 
 
 def main(
@@ -32,7 +35,7 @@ def main(
     (`progress`: a bar over the tests; `batching`: run_tasks.run_specs', "stage": every test
     of every object steps together)."""
     out = Path(out)
-    table, detail = TaskTable(), {}
+    table, detail, records = TaskTable(), {}, []
     plan_ms, expansions = [], []
     objs = cfg.plan.task_objects
     agents = [
@@ -41,6 +44,7 @@ def main(
     results = run_stage(cfg, agents, backend, progress=progress, batching=batching)
     for (obj, z_o, _, _), r in zip(agents, results, strict=True):
         table.add(obj, "ours", r)
+        records += with_method(r["records"], "ours")
         plan_ms += r["plan_ms"]
         expansions += [e.plan.expansions for eps in r["episodes"].values() for e in eps]
         detail[obj] = {
@@ -71,5 +75,6 @@ def main(
             "total_s": float(np.sum(plan_ms) / 1000),
         },
     }
+    write_records(out / TESTS, records)
     write_json(out / "results.json", res)
     return res

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from symjax.act.records import with_method, write_records
 from symjax.act.run_tasks import run_tests
 from symjax.config import Config
 from symjax.fewshot import categorise
@@ -22,6 +23,8 @@ from symjax.sim.objects import resolve_object
 from symjax.stages import paper
 from symjax.stages.results import TaskTable
 from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
+
+TESTS = "fewshot_tests.jsonl"  # every test's record (act.records)
 
 
 def main(
@@ -37,7 +40,7 @@ def main(
     out = Path(out)
     objects = list(objects or cfg.plan.novel_objects)
     names = [resolve_object(o).name for o in objects]  # unknown objects fail before any work
-    fewshot, pvals, results = {}, {"task1": {}, "task2": {}}, TaskTable()
+    fewshot, pvals, results, records = {}, {"task1": {}, "task2": {}}, TaskTable(), []
     for obj, name in zip(objects, names, strict=True):
         cat = categorise(cfg, agent, obj, cfg.plan.fewshot_demos, backend=backend)
         fewshot[name] = cat
@@ -53,6 +56,7 @@ def main(
                 )
             )
             results.add(name, method, runs[method])
+            records += with_method(runs[method]["records"], method)
         pvals["task1"][name] = paired_t_pvalue(
             runs["ours"]["task1_errors_cm"].ravel(), runs["visual"]["task1_errors_cm"].ravel()
         )
@@ -73,6 +77,7 @@ def main(
         "figures": [figure] if figure else [],
     }
     out.mkdir(parents=True, exist_ok=True)
+    write_records(out / TESTS, records)
     write_json(out / "fewshot_results.json", res)
     return res
 
