@@ -11,12 +11,14 @@ import dataclasses
 import functools
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
 from symjax.config import Config
 from symjax.library import EffectLibrary
 from symjax.planning.astar import PlanParams, PlanResult, plan, resolve_engine
+from symjax.sim.engine_cpu import CpuEngine
 from symjax.sim.engine_mjx import MjxEngine
 from symjax.sim.scene import HOME_CTRL, Scene
 
@@ -92,6 +94,14 @@ def needs_replan(measured: np.ndarray, expected: np.ndarray, delta: float) -> bo
     return bool(np.linalg.norm(np.asarray(measured) - np.asarray(expected)) > delta)
 
 
+class Controller(Protocol):
+    """What executes an action symbol: the CNMP (train.inference) or exact IK (act.oracle)."""
+
+    def trajectory(self, z_o, z_a, p0, theta0_raw) -> np.ndarray:
+        """Joint trajectories [B, T, 7] of action symbols z_a [B] from object positions p0."""
+        ...
+
+
 @dataclasses.dataclass
 class Job:
     """A batch of tests for `execute_jobs`: rows start_qpos [B, nq] / goals [B, 3] on `scene`,
@@ -99,8 +109,8 @@ class Job:
     `controller`; params: per test, the planner's settings (default: cfg.plan's for all)."""
 
     scene: Scene
-    engine: object
-    controller: object
+    engine: CpuEngine | MjxEngine | None
+    controller: Controller
     library: EffectLibrary
     z_o: int
     start_qpos: np.ndarray

@@ -9,10 +9,11 @@ import dataclasses
 import numpy as np
 
 from symjax.act.engines import stage_engines
-from symjax.act.execute import Job, execute_jobs
+from symjax.act.execute import Controller, Job, execute_jobs
 from symjax.act.records import episode_records
 from symjax.act.tasks import stacked, task1_tests, task2_tests, task_params
 from symjax.config import Config
+from symjax.library import EffectLibrary
 from symjax.sim.backends import make_engine
 from symjax.sim.scene import build_scene
 from symjax.train.inference import object_symbol as object_symbol  # the visual z_o of an object
@@ -107,8 +108,8 @@ class Spec:
     task: int
     obj: str
     z_o: int
-    library: object
-    controller: object
+    library: EffectLibrary
+    controller: Controller
     n: int
     seed: int
     test: int | None = None  # only this test of the n (a replay of one test of a stage's run)
