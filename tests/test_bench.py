@@ -34,6 +34,7 @@ def decoder_and_library(debug_cfg):
     return DecoderEffects(model, mean, std, m.s_o, m.s_a), library
 
 
+@pytest.mark.slow  # ~16 s: a benchmark run
 def test_train_schema(debug_cfg):
     from symjax.bench.train import bench_train
 
@@ -189,6 +190,7 @@ def test_library_decoded_again_when_another_device_built_it(decoder_and_library)
     assert _checked(decoder, far)[0] is None
 
 
+@pytest.mark.slow  # ~14 s: a benchmark in a fresh interpreter
 def test_agent_timing_in_a_fresh_interpreter(tmp_path, debug_cfg, monkeypatch):
     """bench_agent: load and plan times of an agent folder, measured in a fresh interpreter; the
     second load and the warm plan are the repeated calls; the markdown states them."""

@@ -511,6 +511,7 @@ def ds_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # ~40 s with its dataset; test_env runs the policy's execution by default
 def test_console_baseline_dp_debug_end_to_end(ds_dir, tmp_path):
     """`symjax baseline dp --preset debug` through the console script: results schema and
     ranges, metrics.jsonl one line per epoch, the learning curve, the checkpoint."""

@@ -21,6 +21,7 @@ def symjax_cli(*args: str, timeout: int = 300, cwd=None) -> subprocess.Completed
     )
 
 
+@pytest.mark.slow  # ~50 s: two debug reproductions (test_stages_resume_... keeps the logic)
 def test_console_script_resumes_the_same_command_and_refuses_another_config(tmp_path):
     out = str(tmp_path / "run")
     first = symjax_cli("reproduce", "--preset", "debug", "--out", out, "--stages",

@@ -52,11 +52,13 @@ def fast(tmp_path_factory) -> dict:
     return _worker("fast", tmp_path_factory.mktemp("sharded") / "fast.npz")
 
 
+@pytest.mark.slow  # both share a ~40 s sharded worker (8 fake devices)
 def test_mjx_batch_split_over_devices_equals_one_device(fast):
     assert fast["mjx_sensordata_1"].shape == (5, 6, 3)  # 5 rows: padded to 8, un-padded again
     _assert_same(fast, "mjx_")
 
 
+@pytest.mark.slow  # both share a ~40 s sharded worker (8 fake devices)
 def test_cnmp_training_split_over_devices_equals_one_device(fast):
     assert fast[f"cnmp_replicated_{N}"]  # parameters stay whole on every device
     assert fast["cnmp_loss_1"].shape == (2,)  # 2 debug epochs of 6 steps
