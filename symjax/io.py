@@ -56,6 +56,28 @@ def write_json(
     return atomic_write(path, lambda f: f.write(data))
 
 
+def write_jsonl(path: str | Path, rows: list) -> Path:
+    """rows as JSON lines at path, atomically; the folder is made when missing."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows).encode()
+    return atomic_write(path, lambda f: f.write(data))
+
+
+def read_jsonl(path: str | Path) -> list:
+    """The rows of a JSON-lines file, blank lines skipped (ValueError naming the file and line
+    when one is no JSON)."""
+    out = []
+    for i, line in enumerate(Path(path).read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}:{i} is not a JSON record ({exc.msg})") from None
+    return out
+
+
 def read_json(path: str | Path, missing: Any = None) -> Any:
     """The JSON at path; `missing` when there is no file."""
     path = Path(path)

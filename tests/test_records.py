@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from symjax.act.records import episode_records, read_records, with_method, write_records
+from symjax.act.records import episode_records, with_method
 from symjax.act.tasks import task1_tests, task2_tests
+from symjax.io import read_jsonl, write_jsonl
 from symjax.planning.domain import PlanResult
 
 
@@ -51,10 +52,10 @@ def test_records_hold_the_test_the_plan_the_steps_and_the_score(debug_cfg, task)
 
 def test_records_round_trip_and_a_bad_line_is_named(tmp_path):
     recs = [{"task": 1, "test": k, "error_cm": 1.5 * k} for k in range(3)]
-    path = write_records(tmp_path / "sub" / "tests.jsonl", recs)
-    assert read_records(path) == recs
+    path = write_jsonl(tmp_path / "sub" / "tests.jsonl", recs)
+    assert read_jsonl(path) == recs
     assert len(path.read_text().splitlines()) == 3
     path.write_text(path.read_text() + '{"task": 1, "te\n')
     with pytest.raises(ValueError, match=r"tests.jsonl:4 is not a JSON record"):
-        read_records(path)
+        read_jsonl(path)
     json.loads(path.read_text().splitlines()[0])

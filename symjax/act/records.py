@@ -9,12 +9,7 @@ measured, the final position and the score (Task 1 error in cm, Task 2 stacked o
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
-
-from symjax.io import atomic_write
 
 DECIMALS = 4  # positions in m to 0.1 mm
 
@@ -79,22 +74,3 @@ def episode_records(result: dict, run: int) -> list[dict]:
 
 def with_method(records: list[dict], method: str) -> list[dict]:
     return [{"method": method} | r for r in records]
-
-
-def write_records(path: str | Path, records: list[dict]) -> Path:
-    """records as JSON lines at path, atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    data = "".join(json.dumps(r, sort_keys=True) + "\n" for r in records).encode()
-    return atomic_write(path, lambda f: f.write(data))
-
-
-def read_records(path: str | Path) -> list[dict]:
-    """The records of a `*tests.jsonl` (ValueError naming the file and line when one is bad)."""
-    out = []
-    for i, line in enumerate(Path(path).read_text().splitlines(), 1):
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}:{i} is not a JSON record ({exc.msg})") from None
-    return out

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+
+from symjax.io import read_jsonl
 
 CURVES = (
     ("train_loss", "train (mean over the epoch)"),
@@ -14,7 +15,7 @@ CURVES = (
 
 def read_metrics(path: str | Path) -> list[dict]:
     """The rows of a metrics.jsonl, one per epoch."""
-    return [json.loads(s) for s in Path(path).read_text().splitlines() if s.strip()]
+    return read_jsonl(path)
 
 
 def plot_learning_curve(metrics: str | Path, png: str | Path, title: str = "") -> Path:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from symjax.act.records import episode_records, read_records, with_method, write_records
+from symjax.act.records import episode_records, with_method
 from symjax.act.run_tasks import tests_progress
 from symjax.baselines.dp_plot import plot_learning_curve, read_metrics
 from symjax.baselines.dp_tasks import n_chunks, run_dp_task
@@ -21,7 +21,7 @@ from symjax.baselines.dp_train import param_counts, train_dp
 from symjax.config import Config
 from symjax.data.dataset import load_dataset
 from symjax.fingerprint import check, fingerprint
-from symjax.io import read_json, write_json
+from symjax.io import read_json, read_jsonl, write_json, write_jsonl
 from symjax.sim.objects import resolve_object
 from symjax.stages import paper
 from symjax.stages.results import TaskTable
@@ -33,7 +33,7 @@ TESTS = "tests.jsonl"  # every test's record (act.records): start, goal, final, 
 def _old_records(out: Path) -> list[dict]:
     """The records of an earlier run into `out` (its other objects are kept)."""
     path = out / TESTS
-    return read_records(path) if path.exists() else []
+    return read_jsonl(path) if path.exists() else []
 
 
 def main(
@@ -122,6 +122,6 @@ def main(
             "objects_done": done,
             "detail": detail,
         }
-        write_records(out / TESTS, records)
+        write_jsonl(out / TESTS, records)
         write_json(out / "results.json", res)
     return res

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from symjax.io import read_jsonl
 from symjax.stages import paper
 
 # (key, label, colour, hatch): the bars of each object in the planning chart, in order
@@ -122,10 +122,6 @@ def planning_chart(res: dict, objects: list[str], png: Path) -> Path | None:
     fig.savefig(png, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return png
-
-
-def read_jsonl(path: Path) -> list[dict]:
-    return [json.loads(s) for s in Path(path).read_text().splitlines() if s.strip()]
 
 
 def model_kind(rows: list[dict]) -> str:

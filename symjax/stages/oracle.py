@@ -16,10 +16,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from symjax.act.oracle import IkController, data_library, symbol_table
-from symjax.act.records import with_method, write_records
+from symjax.act.records import with_method
 from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
-from symjax.io import write_json
+from symjax.io import write_json, write_jsonl
 from symjax.sim.scene import build_scene
 from symjax.stages.results import ORACLE_METHODS, TaskTable
 from symjax.train.data import make_splits
@@ -82,6 +82,6 @@ def main(
         "tests_per_object": cfg.plan.tests_per_object,
         "runs": cfg.plan.runs,
     }
-    write_records(out / TESTS, records)
+    write_jsonl(out / TESTS, records)
     write_json(out / "oracle_results.json", res)
     return res

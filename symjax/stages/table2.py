@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from symjax.act.records import with_method, write_records
+from symjax.act.records import with_method
 from symjax.act.run_tasks import object_symbol, run_stage
 from symjax.config import Config
-from symjax.io import write_json
+from symjax.io import write_json, write_jsonl
 from symjax.stages import paper
 from symjax.stages.results import TaskTable
 
@@ -75,6 +75,6 @@ def main(
             "total_s": float(np.sum(plan_ms) / 1000),
         },
     }
-    write_records(out / TESTS, records)
+    write_jsonl(out / TESTS, records)
     write_json(out / "results.json", res)
     return res

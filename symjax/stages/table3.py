@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from symjax.act.records import with_method, write_records
+from symjax.act.records import with_method
 from symjax.act.run_tasks import run_tests
 from symjax.config import Config
 from symjax.fewshot import categorise
-from symjax.io import write_json
+from symjax.io import write_json, write_jsonl
 from symjax.sim.objects import resolve_object
 from symjax.stages import paper
 from symjax.stages.results import TaskTable
@@ -77,7 +77,7 @@ def main(
         "figures": [figure] if figure else [],
     }
     out.mkdir(parents=True, exist_ok=True)
-    write_records(out / TESTS, records)
+    write_jsonl(out / TESTS, records)
     write_json(out / "fewshot_results.json", res)
     return res
 
