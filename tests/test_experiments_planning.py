@@ -91,3 +91,30 @@ def test_bit_ablation_end_to_end(setup):
     for r in res["bit_ablation"].values():
         assert r["plan_time_ms"] > 0 and set(r["task1_error_cm"]) == set(cfg.plan.task_objects)
     assert (root / "abl" / "bit_ablation.png").exists()
+
+
+def test_the_agent_is_the_seed_of_lowest_validation_loss(setup, tmp_path):
+    import dataclasses
+    import json
+
+    from symjax.act.agent import build_agent, load_agent, select_seed
+    from symjax.train.loop import train_variant
+
+    cfg, _, ds, _ = setup
+    trained = train_variant(cfg, ds, "ours", tmp_path / "ours", seeds=(0, 1), progress=False)
+    assert trained.best_val.shape == (2,) and np.isfinite(trained.best_val).all()
+    k = int(np.argmin(trained.best_val))
+    swapped = dataclasses.replace(trained, best_val=trained.best_val[::-1].copy())
+    assert select_seed(trained) == k and select_seed(swapped) == 1 - k
+    agent = build_agent(cfg, ds, trained, tmp_path / "agent", progress=False)
+    assert agent.seed_index == k
+    meta = json.loads((tmp_path / "agent" / "agent.json").read_text())
+    assert meta["seed"] == k
+    assert meta["seed_val_losses"] == {str(s): float(v) for s, v in enumerate(trained.best_val)}
+    d, a = ds.arrays["depth"][:3], ds.arrays["actions"][:3]
+    np.testing.assert_allclose(
+        load_agent(tmp_path / "agent", cfg).trained.predict(d, a)[0][0],
+        trained.predict(d, a)[0][k],
+        rtol=1e-5,
+        atol=1e-6,
+    )

@@ -54,17 +54,28 @@ class Agent:
     action_primitives: dict = dataclasses.field(default_factory=dict)
 
 
+def select_seed(trained: Trained) -> int:
+    """The index of the seed with the lowest best validation loss (the held-out test rows stay
+    unseen by the choice); 0 when the losses are unknown or none is finite."""
+    v = trained.best_val
+    if v is None or not np.isfinite(v).any():
+        return 0
+    return int(np.argmin(np.where(np.isfinite(v), v, np.inf)))
+
+
 def build_agent(
     cfg: Config,
     ds: Dataset,
     trained: Trained,
     out: str | Path,
-    seed_index: int = 0,
+    seed_index: int | None = None,
     progress: bool = True,
 ) -> Agent:
-    """Library of seed `seed_index` (saved to out/library.npz) and a CNMP trained on the training
-    rows with gamma = [z_a, z_o, p_0] from that seed's hard symbols (out/cnmp, resumable)."""
+    """Library of seed `seed_index` (None: `select_seed`; saved to out/library.npz) and a CNMP
+    trained on the training rows with gamma = [z_a, z_o, p_0] from that seed's hard symbols
+    (out/cnmp, resumable)."""
     out = Path(out)
+    seed_index = select_seed(trained) if seed_index is None else seed_index
     rows = trained.splits.train
     zo, za = symbols(trained, ds, rows, seed_index)  # once: for the support and for gamma
     library = library_from_symbols(trained, zo, za, cfg.plan.support_threshold, seed_index)
@@ -113,6 +124,8 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
         "config": cfg.to_dict(),
         "variant": tr.variant,
         "seed": int(tr.seeds[agent.seed_index]),
+        # every trained seed's validation loss, by which `seed` was chosen (absent: not known)
+        **({} if tr.best_val is None else {"seed_val_losses": _val_losses(tr)}),
         "seen_symbols": agent.seen_symbols,
         "action_primitives": {str(k): v for k, v in agent.action_primitives.items()},
         "effect_norm": tr.norm.to_dict(),
@@ -120,6 +133,10 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     }
     write_json(out / "agent.json", meta)
     return out
+
+
+def _val_losses(tr: Trained) -> dict:
+    return {str(s): float(v) for s, v in zip(tr.seeds, tr.best_val, strict=True)}
 
 
 def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
@@ -224,7 +241,8 @@ def train_agent(
     its agent into out/agent. -> (dataset, agent).
 
     train_dir: a `symjax train` output whose `ours/` holds all of cfg.train.seeds (Table I); when
-    given, its seed 0 network is the agent's (loaded, or finished there) instead of a new run."""
+    given, its seed of lowest validation loss is the agent's (loaded, or finished there) instead
+    of a new run."""
     out = Path(out)
     ds = load_dataset(data)
     if train_dir is not None:

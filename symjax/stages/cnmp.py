@@ -56,14 +56,14 @@ def main(
     cfg: Config, ds, trained, out: str | Path, backend: str = "auto", progress: bool = True,
     n_rows: int = 100,
 ):  # fmt: skip
-    """Build the agent of seed 0 of the finished `trained` run into out/agent (library, CNMP)
-    and measure its controller on n_rows held-out interactions -> (results, agent); writes
-    out/cnmp_results.json."""
+    """Build the agent (the seed of lowest validation loss) of the finished `trained` run into
+    out/agent (library, CNMP) and measure its controller on n_rows held-out interactions ->
+    (results, agent); writes out/cnmp_results.json."""
     out = Path(out)
     check(out, fingerprint(cfg, ("model", "train", "cnmp"), ds.manifest))
     agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
     test = trained.splits.test[:n_rows]
-    zo, za = symbols(trained, ds, test)
+    zo, za = symbols(trained, ds, test, agent.seed_index)
     gam = gammas_from_symbols(
         np.asarray(int_to_bits(zo, cfg.model.s_o)),
         np.asarray(int_to_bits(za, cfg.model.s_a)),

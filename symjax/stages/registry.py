@@ -40,8 +40,8 @@ def train(run: Run) -> dict:
 
 
 def build_agent(run: Run) -> dict:
-    """The agent of seed 0 of the finished `ours` run in train/ -> plan/agent and
-    plan/cnmp_results.json."""
+    """The agent of the finished `ours` run's seed of lowest validation loss in train/ ->
+    plan/agent and plan/cnmp_results.json."""
     ds, cfg = run.dataset(), run.cfg
     require(run.train, run.fingerprint("model", "train"))
     try:

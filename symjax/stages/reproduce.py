@@ -4,7 +4,8 @@ report.md, figures/ and config.json.
 Stages and where they write (under --out):
   collect  data/                    the exploration dataset (resumes shard by shard)
   train    train/                   Table I: variants x seeds (resumes from checkpoints)
-  cnmp     plan/agent, plan/cnmp_results.json   the agent: library + CNMP of seed 0 of `ours`
+  cnmp     plan/agent, plan/cnmp_results.json   the agent: library + CNMP of the `ours` seed
+                                    of lowest validation loss
   tasks    plan/results.json        Table II, ours (Task 1 and Task 2 on the seen objects)
   oracle   plan/oracle_results.json  the same tests with exact-IK execution and recorded-mean
                                     libraries in place of the learned parts (the ceiling)

@@ -66,6 +66,9 @@ class Trained:
     rest: nnx.State
     norm: Norm
     splits: Splits | None
+    # each seed's best stage-2 validation loss (None for a loaded agent): the agent's seed is
+    # the one with the lowest
+    best_val: np.ndarray | None = None
 
     def model(self, i: int) -> EffectNet:
         return nnx.merge(self.graphdef, jax.tree.map(lambda x: x[i], self.params), self.rest)

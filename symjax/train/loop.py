@@ -226,4 +226,5 @@ def train_variant(
         rest,
         norm,
         splits,
+        np.asarray(best_val),
     )
