@@ -58,9 +58,16 @@ class EffectLibrary:
     def T(self) -> int:
         return self.E.shape[2]
 
+    def seen(self, z_o: int) -> bool:
+        """Whether any training interaction carries object symbol z_o."""
+        return bool(self.support[z_o].sum() > 0)
+
     def allowed(self, z_o: int) -> np.ndarray:
-        """Action symbols [A] bool usable with object symbol z_o."""
-        return self.support[z_o] >= self.threshold
+        """Action symbols [A] bool usable with object symbol z_o: those its training interactions
+        used at least `threshold` times; for a z_o that none carries (a novel object's visual
+        symbol), those used that often with any object, planned with the decoded E[z_o]."""
+        row = self.support[z_o] if self.seen(z_o) else self.support.sum(axis=0)
+        return row >= self.threshold
 
     def for_object(self, z_o: int) -> np.ndarray:
         """[A, T, 3] position effects of every action symbol on object symbol z_o."""

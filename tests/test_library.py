@@ -14,6 +14,15 @@ def test_support_counts_and_mask():
     assert lib.T == 5 and lib.for_object(0).shape == (4, 5, 3)
 
 
+def test_an_object_symbol_no_training_row_carries_plans_with_the_actions_in_use():
+    c = np.array([[0, 2, 1, 0], [0, 0, 0, 0], [1, 1, 0, 0]])
+    lib = EffectLibrary(np.zeros((3, 4, 5, 3), np.float32), c, threshold=2)
+    assert lib.seen(0) and not lib.seen(1)
+    np.testing.assert_array_equal(lib.allowed(0), [False, True, False, False])
+    np.testing.assert_array_equal(lib.allowed(1), [False, True, False, False])  # 0+0+1, 2+0+1, ...
+    np.testing.assert_array_equal(lib.allowed(2), [False, False, False, False])
+
+
 def test_round_trip_and_bad_files(tmp_path):
     rng = np.random.default_rng(0)
     lib = EffectLibrary(

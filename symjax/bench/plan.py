@@ -210,7 +210,7 @@ def bench_plan(
     if decoder is not None:
         z_o_of = {obj: [object_symbol(trained, obj, cfg)] for obj in cfg.plan.task_objects}
     else:
-        support = [z for z in range(library.E.shape[0]) if library.allowed(z).any()]
+        support = [z for z in range(library.E.shape[0]) if library.seen(z)]
         z_o_of = {obj: support for obj in cfg.plan.task_objects}
     out = time_planners(cfg, library, plan_cases(cfg, z_o_of), decoder, naive_tests)
     out |= {
