@@ -15,6 +15,7 @@ from symjax.act.agent import build_agent
 from symjax.act.run_tasks import object_symbol, run_tests
 from symjax.config import Config
 from symjax.io import write_json
+from symjax.stages.schema import AblationRow, BitAblation
 from symjax.train.loop import train_variant
 
 BITS = (4, 5, 6)
@@ -31,7 +32,7 @@ def main(
 ) -> dict:
     """reuse: {s_a: Agent} already trained with this config except s_a (e.g. the main agent)."""
     out = Path(out)
-    res: dict = {}
+    rows: dict[int, AblationRow] = {}
     for s_a in bits:
         c = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, s_a=s_a))
         c = dataclasses.replace(
@@ -59,14 +60,15 @@ def main(
             r = run_tests(c, obj, z_o, agent.library, agent.controller, backend, tasks=(1,))
             errors[obj] = float(r["task1_errors_cm"].mean())  # over runs and tests
             times += r["plan_ms"]
-        res[str(s_a)] = {"task1_error_cm": errors, "plan_time_ms": float(np.median(times))}
+        rows[s_a] = AblationRow(errors, float(np.median(times)))
+    res = BitAblation(rows)
     figure = _figure(res, out)
-    summary = {"bit_ablation": res, "figures": [figure] if figure else []}
+    summary = dataclasses.replace(res, figures=[figure] if figure else []).to_dict()
     write_json(out / "results.json", summary)
     return summary
 
 
-def _figure(res: dict, out: Path) -> str | None:
+def _figure(res: BitAblation, out: Path) -> str | None:
     try:
         import matplotlib
 
@@ -74,14 +76,14 @@ def _figure(res: dict, out: Path) -> str | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    bits = sorted(res, key=int)
-    objects = list(res[bits[0]]["task1_error_cm"])
+    bits = sorted(res.rows)
+    objects = list(res.rows[bits[0]].task1_error_cm)
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
     w = 0.8 / len(bits)
     for i, s in enumerate(bits):
         a.bar(
             np.arange(len(objects)) + i * w,
-            [res[s]["task1_error_cm"][o] for o in objects],
+            [res.rows[s].task1_error_cm[o] for o in objects],
             w,
             label=f"s_a={s}",
         )
@@ -89,8 +91,8 @@ def _figure(res: dict, out: Path) -> str | None:
     a.set_ylabel("Task 1 error (cm)"), a.set_ylim(bottom=0)
     # above the bars, so that it covers none
     a.legend(ncol=len(bits), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
-    b.plot([int(s) for s in bits], [res[s]["plan_time_ms"] for s in bits], "o-")
-    b.set_xticks([int(s) for s in bits])  # whole bits only
+    b.plot(bits, [res.rows[s].plan_time_ms for s in bits], "o-")
+    b.set_xticks(bits)  # whole bits only
     b.set_xlabel("action bits s_a"), b.set_ylabel("median planning time (ms)")
     b.set_ylim(bottom=0)
     fig.tight_layout()

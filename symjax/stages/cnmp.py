@@ -19,6 +19,7 @@ from symjax.models.cnmp import gammas_from_symbols
 from symjax.sim.backends import make_engine
 from symjax.sim.recorder import readings
 from symjax.sim.scene import HOME_CTRL, build_scene
+from symjax.stages.schema import CnmpResults
 from symjax.train.cnmp_loop import trajectory_error_rad
 from symjax.train.evaluate import symbols
 
@@ -69,13 +70,13 @@ def main(
         np.asarray(int_to_bits(za, cfg.model.s_a)),
         ds.arrays["init_pos"][test],
     )
-    res = {
-        "trajectory_error_rad": trajectory_error_rad(
+    res = CnmpResults(
+        trajectory_error_rad=trajectory_error_rad(
             agent.controller, ds.arrays["actions"][test], np.asarray(gam), HOME_CTRL
         ),
-        "physical_effect_error_cm": physical_effect_error_cm(cfg, ds, agent, test, backend),
-        "rows": int(len(test)),
-        "preset": cfg.preset,
-    }
+        physical_effect_error_cm=physical_effect_error_cm(cfg, ds, agent, test, backend),
+        rows=int(len(test)),
+        preset=cfg.preset,
+    ).to_dict()
     write_json(out / "cnmp_results.json", res)
     return res, agent

@@ -7,6 +7,7 @@ Paper: ours 1.70 +- 0.036, single-stage 1.77 +- 0.041, fully-connected 1.82 +- 0
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ from symjax.io import read_json, write_json
 from symjax.library import decode_all
 from symjax.models.bottleneck import bits_to_int
 from symjax.stages.figures import distinct_colours
-from symjax.stages.paper import EFFECT_ERROR_CM
+from symjax.stages.schema import TableOne, VariantErrors
 from symjax.train.evaluate import effect_errors_cm, seed_report, symbol_stats
 from symjax.train.loop import train_variant
 
@@ -106,67 +107,57 @@ def main(
         sym[v] = symbol_stats(tr, ds, tr.splits.test)
         per_seed[v] = seed_report(tr, ds, tr.splits.test)
     for v in variants:  # per variant, so runs of single variants (parallel calls) merge
-        record = {
-            "runs": errors[v].tolist(),
-            "symbols": sym[v],
-            "per_seed": per_seed[v],
-            "seeds": list(seeds),
-        }
-        write_json(out / v / "effect_errors.json", record, indent=None, sort_keys=False)
+        record = VariantErrors(errors[v].tolist(), sym[v], per_seed[v], list(seeds))
+        write_json(out / v / "effect_errors.json", record.to_dict(), indent=None, sort_keys=False)
     for other in cfg.train.variants:  # variants finished earlier in this directory
         d = None if other in errors else read_json(out / other / "effect_errors.json")
-        if d is not None and d["seeds"] == list(seeds):
-            errors[other], sym[other] = np.asarray(d["runs"]), d["symbols"]
-            per_seed[other] = d.get("per_seed", [])
+        done = None if d is None else VariantErrors.from_dict(d)
+        if done is not None and done.seeds == list(seeds):
+            errors[other], sym[other] = np.asarray(done.runs), done.symbols
+            per_seed[other] = done.per_seed
     table, pvalues = summarise(errors)
     if "ours" in trained:
         try:
             figures = learned_effects_figure(trained["ours"], ds, out / "figures")
         except ImportError as exc:  # matplotlib missing (e.g. a bare GPU box): numbers still count
             print(f"figures skipped: {exc}")
-    res = {
-        "schema_version": 1,
-        "preset": cfg.preset,
-        "effect_error_cm": table,
-        "effect_mae_cm": summarise({v: e / 3 for v, e in errors.items()})[0],
-        "effect_error_pvalues": pvalues,
-        "paper_effect_error_cm": EFFECT_ERROR_CM,
-        "symbols": sym,
-        "per_seed": per_seed,
-        "figures": figures,
-        "test_rows": int(len(trained[variants[0]].splits.test)),
-        "seeds": list(trained[variants[0]].seeds),
-    }
+    res = TableOne(
+        preset=cfg.preset,
+        effect_error_cm=table,
+        effect_mae_cm=summarise({v: e / 3 for v, e in errors.items()})[0],
+        effect_error_pvalues=pvalues,
+        symbols=sym,
+        per_seed=per_seed,
+        figures=figures,
+        test_rows=int(len(trained[variants[0]].splits.test)),
+        seeds=list(trained[variants[0]].seeds),
+    ).to_dict()
     write_json(out / "results.json", res)
     return res
 
 
-def merge(parts: list[dict]) -> dict:
+def merge(parts: list[TableOne]) -> TableOne:
     """One Table I from results of runs that trained different variants on the same data, split
     and seeds (e.g. one GPU call per variant): the per-seed errors are re-summarised and the
     paired t-tests recomputed from them."""
     first = parts[0]
     for p in parts[1:]:
-        if (p["seeds"], p["test_rows"], p["preset"]) != (
-            first["seeds"],
-            first["test_rows"],
-            first["preset"],
-        ):
+        if (p.seeds, p.test_rows, p.preset) != (first.seeds, first.test_rows, first.preset):
             raise ValueError("Table I parts differ in seeds, test rows or preset: not mergeable")
     errors, sym, per_seed, figures = {}, {}, {}, []
     for p in parts:
-        for v, d in p["effect_error_cm"].items():
+        for v, d in p.effect_error_cm.items():
             errors[v] = np.asarray(d["runs"])
-        sym.update(p["symbols"])
-        per_seed.update(p.get("per_seed", {}))
-        figures += [f for f in p["figures"] if f not in figures]
+        sym.update(p.symbols)
+        per_seed.update(p.per_seed or {})
+        figures += [f for f in p.figures if f not in figures]
     table, pvalues = summarise(errors)
-    return {
-        **first,
-        "effect_error_cm": table,
-        "effect_mae_cm": summarise({v: e / 3 for v, e in errors.items()})[0],
-        "effect_error_pvalues": pvalues,
-        "symbols": sym,
-        "per_seed": per_seed,
-        "figures": figures,
-    }
+    return dataclasses.replace(
+        first,
+        effect_error_cm=table,
+        effect_mae_cm=summarise({v: e / 3 for v, e in errors.items()})[0],
+        effect_error_pvalues=pvalues,
+        symbols=sym,
+        per_seed=per_seed,
+        figures=figures,
+    )
