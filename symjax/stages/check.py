@@ -10,7 +10,8 @@ import json
 import math
 from pathlib import Path
 
-from symjax.stages.results import METHODS, ORACLE_METHODS, summary_problems, table_problems
+from symjax.stages.results import METHODS, ORACLE_METHODS, table_problems
+from symjax.stages.schema import ablation_problems, cnmp_problems, effect_problems
 
 REQUIRED = ("schema_version", "preset", "backend", "device", "timing_s")
 FULL_RUN = (
@@ -29,11 +30,7 @@ def problems(res: dict, full: bool = True) -> list[str]:
     out = [f"missing key {k!r}" for k in REQUIRED + (FULL_RUN if full else ()) if k not in res]
     if res.get("schema_version") != 1:
         out.append(f"schema_version {res.get('schema_version')!r} != 1")
-    for v, d in res.get("effect_error_cm", {}).items():
-        out += summary_problems(f"effect_error_cm.{v}", d, 0.0, 100.0)
-    for v, p in res.get("effect_error_pvalues", {}).items():
-        if not 0 <= p <= 1:
-            out.append(f"effect_error_pvalues.{v} = {p} is no probability")
+    out += effect_problems(res)
     out += table_problems("", res, METHODS)
     out += table_problems(
         "oracle_ceiling_stats.", res.get("oracle_ceiling_stats", {}), ORACLE_METHODS
@@ -41,14 +38,9 @@ def problems(res: dict, full: bool = True) -> list[str]:
     out += table_problems("do_nothing.", res.get("do_nothing", {}), None)
     for task, objs in res.get("task_pvalues", {}).items():
         out += [f"task_pvalues.{task}.{o} = {p}" for o, p in objs.items() if not 0 <= p <= 1]
-    for s, d in res.get("bit_ablation", {}).items():
-        if not s.isdigit() or not d.get("plan_time_ms", -1) >= 0:
-            out.append(f"bit_ablation.{s}: bad entry {d}")
-        out += [
-            f"bit_ablation.{s}.{o} = {e}"
-            for o, e in d.get("task1_error_cm", {}).items()
-            if not 0 <= e <= 500
-        ]
+    out += ablation_problems(res.get("bit_ablation", {}))
+    if "cnmp" in res:
+        out += cnmp_problems(res["cnmp"])
     for obj, f in res.get("fewshot", {}).items():
         keys = (
             "effect_symbol",

@@ -22,7 +22,8 @@ from symjax.stages.report_tables import (
     seed_table,
 )
 from symjax.stages.results import TABLE_KEYS, TaskTable
-from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue, t_interval
+from symjax.stages.schema import BitAblation, CnmpResults, TableOne
+from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
 
 CHART = "planning_tables.png"  # Tables II and III as bars, in out/figures/
 CURVES = "learning_curves.png"
@@ -38,13 +39,6 @@ def _task_pvalues(per_test: dict) -> dict:
                 if a.shape == b.shape:
                     out[task][obj] = test(a, b)
     return {k: v for k, v in out.items() if v}
-
-
-def _seed_interval(d: dict) -> dict:
-    """Table I's summary with n (seeds) and, from two seeds on, a Student-t interval over them
-    (the stage keeps no per-sample errors)."""
-    ci = t_interval(d["runs"])
-    return d | {"n": len(d["runs"])} | ({"ci95": list(ci)} if ci else {})
 
 
 def _do_nothing(cfg: Config, objects: list[str]) -> dict:
@@ -66,17 +60,22 @@ def _device() -> str:
     return f"{d.platform}:{getattr(d, 'device_kind', '')}".rstrip(":")
 
 
+def _typed(schema, d: dict | None):
+    """A stage's results file as its schema (None: the stage did not run)."""
+    return None if d is None else schema.from_dict(d)
+
+
 def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     """Write out/results.json, out/report.md and out/figures/; return the results. device: where
     the stages ran, when not all on this process's JAX device (runs assembled from several
     machines)."""
     out = Path(out)
-    train = read_json(out / "train" / "results.json")
-    cnmp = read_json(out / "plan" / "cnmp_results.json")
+    train = _typed(TableOne, read_json(out / "train" / "results.json"))
+    cnmp = _typed(CnmpResults, read_json(out / "plan" / "cnmp_results.json"))
     tasks = read_json(out / "plan" / "results.json")
     fewshot = read_json(out / "plan" / "fewshot_results.json")
     dp = read_json(out / "baseline" / "results.json")
-    ablation = read_json(out / "ablation" / "results.json")
+    ablation = _typed(BitAblation, read_json(out / "ablation" / "results.json"))
     oracle = read_json(out / "plan" / "oracle_results.json")
     stages = read_json(out / "stages.json") or {}
 
@@ -86,14 +85,8 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
         "backend": cfg.collect.backend,
         "device": device or _device(),
     }
-    if train:
-        res["effect_error_cm"] = {v: _seed_interval(d) for v, d in train["effect_error_cm"].items()}
-        res["effect_error_pvalues"] = train["effect_error_pvalues"]
-        for key in ("effect_mae_cm", "per_seed"):
-            if key in train:
-                res[key] = train[key]
-        if "effect_mae_cm" in res:
-            res["effect_mae_cm"] = {v: _seed_interval(d) for v, d in res["effect_mae_cm"].items()}
+    if train is not None:
+        res |= train.section()
     merged = TaskTable.merged([tasks, fewshot, dp])
     table = merged.annotated()
     t1, t2 = table["task1_error_cm"], table["task2_success_pct"]
@@ -114,8 +107,8 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     objects = list(dict.fromkeys([*t1, *t2]))
     if objects:
         res["do_nothing"] = _do_nothing(cfg, objects)
-    if ablation:
-        res["bit_ablation"] = ablation["bit_ablation"]
+    if ablation is not None:
+        res["bit_ablation"] = ablation.section()
     if fewshot:
         keys = (
             "effect_symbol",
@@ -129,10 +122,8 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
             for o, f in fewshot["fewshot"].items()
         }
         res["visual_vs_effect_pvalues"] = fewshot["visual_vs_effect_pvalues"]
-    if cnmp:
-        res["cnmp"] = {
-            k: cnmp[k] for k in ("trajectory_error_rad", "physical_effect_error_cm") if k in cnmp
-        }
+    if cnmp is not None:
+        res["cnmp"] = cnmp.section()
     if tasks:
         res["planner"] = {
             k: tasks["planner"][k] for k in ("median_ms", "p95_ms", "expansions_median")
@@ -186,8 +177,11 @@ FIGURE_NOTES = {
 }
 
 
-def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dict | None) -> str:
-    """The paper's tables with the paper's numbers beside ours (markdown)."""
+def render_report(
+    res: dict, train: TableOne | None, cnmp: CnmpResults | None, fewshot: dict | None
+) -> str:
+    """The paper's tables with the paper's numbers beside ours (markdown), from res; train gives
+    Table I's symbol statistics (cnmp is not read: res holds its numbers)."""
     L = [
         f"# symjax reproduction — preset `{res['preset']}`",
         "",
@@ -212,7 +206,7 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
             L.append(f"| {v} | {m:.2f} ± {s:.3f} | {seed_cell(ours)} | {p_value(p)} | "
                      f"{seed_cell(mae)} |")  # fmt: skip
         L += seed_table(res.get("per_seed", {}))
-        sym = (train or {}).get("symbols", {}).get("ours")
+        sym = train.symbols.get("ours") if train is not None else None
         if sym:
             L += [
                 "",
