@@ -220,7 +220,7 @@ def _per_seed_problems(res: dict) -> list[str]:
         got = [d.get("seed") for d in reports if isinstance(d, dict)]
         if seeds is not None and got != seeds:
             out.append(f"per_seed.{v}: seeds {got}, the file's seeds are {seeds}")
-        elif first is not None and got != first[1]:
+        elif seeds is None and first is not None and got != first[1]:
             out.append(f"per_seed.{v}: seeds {got} differ from {first[0]}'s {first[1]}")
         first = first or (v, got)
         summary = runs.get(v) if isinstance(runs, dict) else None
