@@ -24,19 +24,20 @@ from symjax.config import Config, differences, from_dict
 from symjax.data.dataset import Dataset, load_dataset
 from symjax.io import write_json
 from symjax.library import EffectLibrary, library_from_symbols
-from symjax.models.bottleneck import int_to_bits
+from symjax.models.bottleneck import bits_to_int, int_to_bits
 from symjax.models.cnmp import CNMP, gammas_from_symbols
 from symjax.sim.primitives import PRIMITIVES
+from symjax.spread import load_spread, residual_spread, save_spread
 from symjax.train.ckpt import CheckpointError, load_arrays, save_arrays
 from symjax.train.cnmp_loop import train_cnmp
 from symjax.train.data import Norm
-from symjax.train.evaluate import symbols
 from symjax.train.inference import Controller, Trained, TrajNorm, build_model
 from symjax.train.loop import train_variant
 
 # the effect network's and the CNMP's non-Param state; an agent saved without them (older folders)
 # has it rebuilt at load (`abstract_split`)
 STATE_FILES = ("effect_state.npz", "cnmp_state.npz")
+SPREAD_FILE = "effect_spread.npz"  # the decoder's residual variance per (z_o, z_a); older: absent
 
 
 @dataclasses.dataclass
@@ -52,6 +53,9 @@ class Agent:
     # each action symbol's majority exploration primitive over its training rows (sim.primitives
     # names), for people reading a plan; empty for folders saved without it
     action_primitives: dict = dataclasses.field(default_factory=dict)
+    # the decoder's standardised residual variance [2^s_o, 2^s_a, 7] on the training rows, by
+    # which few-shot matching weighs each symbol's prediction; None for folders saved without it
+    spread: np.ndarray | None = None
 
 
 def select_seed(trained: Trained) -> int:
@@ -77,7 +81,7 @@ def build_agent(
     out = Path(out)
     seed_index = select_seed(trained) if seed_index is None else seed_index
     rows = trained.splits.train
-    zo, za = symbols(trained, ds, rows, seed_index)  # once: for the support and for gamma
+    zo, za, spread = training_symbols(trained, ds, rows, seed_index)  # once, for all three
     library = library_from_symbols(trained, zo, za, cfg.plan.support_threshold, seed_index)
     library.save(out / "library.npz")
     gammas = gammas_from_symbols(
@@ -94,21 +98,38 @@ def build_agent(
         for j, n in enumerate(ds.objects)
         if (obj == j).any()
     }
-    agent = Agent(trained, library, controller, seed_index, seen, cfg, action_primitives(za, prim))
+    agent = Agent(
+        trained, library, controller, seed_index, seen, cfg, action_primitives(za, prim), spread
+    )
     save_agent(agent, cfg, out)
     return agent
 
 
+def training_symbols(trained: Trained, ds: Dataset, rows: np.ndarray, seed_index: int = 0):
+    """Integer z_o, z_a [N] of rows for one seed and the decoder's residual spread over them
+    (spread.residual_spread in standardised units) -> (z_o, z_a, spread [2^s_o, 2^s_a, 7])."""
+    pred, zo, za = trained.predict(ds.arrays["depth"][rows], ds.arrays["actions"][rows])
+    zo, za = (np.asarray(bits_to_int(z[seed_index])) for z in (zo, za))
+    resid = (ds.arrays["effects"][rows] - pred[seed_index]) / trained.norm.effect_std
+    m = trained.cfg.model
+    return zo, za, residual_spread(resid, zo, za, 2**m.s_o, 2**m.s_a)
+
+
 def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     """The agent as a folder: agent.json (format, config, seed, seen objects' symbols, the
-    normalisation statistics), library.npz, effect_net.npz (the one seed's network parameters) and
-    cnmp.npz (the controller's), and the networks' non-trained state (fixed encodings) in
-    effect_state.npz / cnmp_state.npz, all without pickle. -> the folder."""
+    normalisation statistics), library.npz, effect_spread.npz (when known), effect_net.npz (the
+    one seed's network parameters) and cnmp.npz (the controller's), and the networks'
+    non-trained state (fixed encodings) in effect_state.npz / cnmp_state.npz, all without
+    pickle. -> the folder."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tr, ctl = agent.trained, agent.controller
     seed_params = jax.tree.map(lambda x: x[agent.seed_index], tr.params)
     agent.library.save(out / "library.npz")
+    if agent.spread is not None:
+        save_spread(out / SPREAD_FILE, agent.spread)
+    else:  # not another agent's left behind
+        (out / SPREAD_FILE).unlink(missing_ok=True)
     save_arrays(out / "effect_net.npz", seed_params)
     save_arrays(out / "cnmp.npz", ctl.params)
     for name, rest in zip(STATE_FILES, (tr.rest, ctl.rest), strict=True):
@@ -175,10 +196,11 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
             made.model.s_o, made.model.s_a,
         )  # fmt: skip
         library = EffectLibrary.load(path / "library.npz")
+        spread = load_spread(path / SPREAD_FILE, library.support.shape)
     except (CheckpointError, ValueError) as exc:
         raise AgentError(f"{path}: {exc}") from None
     named = {int(k): v for k, v in meta.get("action_primitives", {}).items()}
-    return Agent(trained, library, controller, 0, meta["seen_symbols"], made, named)
+    return Agent(trained, library, controller, 0, meta["seen_symbols"], made, named, spread)
 
 
 def action_primitives(z_a: np.ndarray, primitive: np.ndarray) -> dict[int, str]:
