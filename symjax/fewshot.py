@@ -2,17 +2,23 @@
 
 Effect matching (the paper's "Few-Shot Object Generalization"): explore the novel object a few
 times with the training procedure, take each demonstration's z_a from the trained action encoder,
-decode (z_o, z_a) for every object symbol in use on the training data, and assign the z_o whose
-predicted effect trajectories are closest to the observed ones. The error is the standardised
-MSE with motion, force and contact weighing one third each (`modality_mse`), so that grasp
-affordances count as much as motion; the position-only error in cm is reported beside it. The
-demonstrations take the primitives in turn (push, pick-X, pick-Y), so three of them meet both
-grasps: random primitives leave one out more often than not.
+decode (z_o, z_a) for every object symbol in use on the training data, and assign the z_o under
+which the observed effect trajectories are most likely. Each cell (z_o, z_a) predicts a mean (the
+decoder) and a spread (the agent's residual variance on its training rows, `symjax.spread`); the
+score is the Gaussian negative log-likelihood of the standardised effects with motion, force and
+contact weighing one third each (`modality_nll`), so that a symbol covering two behaviours, whose
+mean lies between them, pays for its wide spread instead of winning by being vague. An agent saved
+without a spread falls back to the standardised MSE (`modality_mse`), the rule before. The margin
+is the mean over demonstrations of the runner-up's score minus the winner's; it is within noise
+(`ambiguous`) when no larger than its standard error over the demonstrations. The position-only
+error in cm is reported beside it. The demonstrations take the primitives in turn (push, pick-X,
+pick-Y), so three of them meet both grasps: random primitives leave one out more often than not.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 import zlib
 
 import jax.numpy as jnp
@@ -62,30 +68,83 @@ def demonstrations(cfg: Config, obj: str, n: int, seed: int = 0, backend: str = 
 
 @dataclasses.dataclass(frozen=True)
 class Match:
-    """Effect matching of one object: the error of every candidate symbol and the choice."""
+    """Effect matching of one object: every candidate symbol's score and the choice."""
 
     candidates: np.ndarray  # [K] object symbols in use on the training data
-    errors: np.ndarray  # [K] mean standardised MSE over the demonstrations
+    scores: np.ndarray  # [K, n] per-demonstration score of the rule (lower is better)
+    errors: np.ndarray  # [K] mean standardised MSE over the demonstrations (whatever the rule)
     position_errors_cm: np.ndarray  # [K] mean L1 position error (cm), for the report
     z_a: np.ndarray  # [n] action symbols of the demonstrations
+    rule: str  # "nll" (mean and spread) or "mse" (mean only: an agent without a spread)
+    residuals: np.ndarray | None = None  # [K, n, T, 7] standardised predicted - recorded
+
+    @property
+    def score(self) -> np.ndarray:
+        """[K] the rule's score over all demonstrations."""
+        return self.scores.mean(axis=1)
 
     @property
     def symbol(self) -> int:
-        return int(self.candidates[np.argmin(self.errors)])
+        return int(self.candidates[np.argmin(self.score)])
+
+    @property
+    def runner_up(self) -> int | None:
+        return int(self.candidates[np.argsort(self.score)[1]]) if len(self.candidates) > 1 else None
+
+    @property
+    def margin(self) -> tuple[float, float]:
+        """(margin, noise): the mean over demonstrations of the runner-up's score minus the
+        winner's, and its standard error over them (inf for one demonstration; margin inf and
+        noise 0 for one candidate)."""
+        if len(self.candidates) < 2:
+            return float("inf"), 0.0
+        best, second = np.argsort(self.score)[:2]
+        d = self.scores[second] - self.scores[best]
+        noise = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("inf")
+        return float(d.mean()), float(noise)
+
+    @property
+    def ambiguous(self) -> bool:
+        """The margin is within noise: no larger than its standard error."""
+        m, noise = self.margin
+        return bool(m <= noise)
 
 
 MODALITIES = (slice(0, 3), slice(3, 6), slice(6, 7))  # position, force, contact channels
 
 
+def modality_mean(x: np.ndarray) -> np.ndarray:
+    """[K, n] of per-element values x [K, n, T, 7]: the mean over position, force and contact of
+    each one's mean over its channels and time (contact, one channel of seven, weighs as much
+    as motion)."""
+    return np.mean([x[..., m].mean(axis=(2, 3)) for m in MODALITIES], axis=0)
+
+
 def modality_mse(diff: np.ndarray) -> np.ndarray:
-    """Mean squared standardised error [K] of diff [K, n, T, 7] with each modality counting
-    equally: the mean over position, force and contact of each one's mean over its channels,
-    time and demonstrations (contact, one channel of seven, weighs as much as motion)."""
-    return np.mean([(diff[..., m] ** 2).mean(axis=(1, 2, 3)) for m in MODALITIES], axis=0)
+    """Mean squared standardised error [K] of diff [K, n, T, 7], modalities weighing equally."""
+    return modality_mean(diff**2).mean(axis=1)
 
 
-def effect_match(trained: Trained, demos: dict, candidates, seed_index: int = 0) -> Match:
-    """Assign the candidate z_o whose decoded effects best match the demonstrations' effects."""
+def modality_nll(diff: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """Gaussian negative log-likelihood [K, n] of standardised residuals diff [K, n, T, 7] under
+    per-channel variances var [K, n, 7] (constant over time), modalities weighing equally."""
+    v = var[:, :, None]
+    return modality_mean(0.5 * (diff**2 / v + np.log(2 * np.pi * v)))
+
+
+def rule_scores(diff: np.ndarray, var: np.ndarray | None) -> tuple[str, np.ndarray]:
+    """(rule, per-demonstration scores [K, n]) of residuals diff [K, n, T, 7]: the Gaussian NLL
+    under var [K, n, 7], or the MSE when var is None."""
+    if var is None:
+        return "mse", modality_mean(diff**2)
+    return "nll", modality_nll(diff, var)
+
+
+def effect_match(
+    trained: Trained, demos: dict, candidates, seed_index: int = 0, spread: np.ndarray | None = None
+) -> Match:
+    """Assign the candidate z_o under whose decoded effects the demonstrations' effects are most
+    likely (spread [2^s_o, 2^s_a, 7]: the residual variances; None: the smallest MSE)."""
     candidates = np.asarray(sorted(int(c) for c in candidates))
     if not len(candidates):
         raise ValueError("effect matching needs at least one candidate object symbol")
@@ -100,16 +159,38 @@ def effect_match(trained: Trained, demos: dict, candidates, seed_index: int = 0)
     norm = trained.norm
     target = (demos["effects"] - norm.effect_mean) / norm.effect_std
     pred = np.asarray(pred)
-    mse = modality_mse(pred - target[None])
+    diff = pred - target[None]
+    z_a = np.asarray(bits_to_int(za_bits))
+    var = None if spread is None else np.asarray(spread)[candidates[:, None], z_a[None]]
+    rule, scores = rule_scores(diff, var)
     pos = pred[..., :3] * norm.effect_std[:3] + norm.effect_mean[:3]
     pos_cm = 100 * np.abs(pos - demos["effects"][None, ..., :3]).sum(-1).mean(axis=(1, 2))
-    return Match(candidates, mse, pos_cm, np.asarray(bits_to_int(za_bits)))
+    return Match(candidates, scores, modality_mse(diff), pos_cm, z_a, rule, diff)
 
 
 def nearest_with_symbol(symbol: int, seen: dict[str, int], distance: dict[str, float]) -> str:
     """The seen object closest by `distance` among those that carry `symbol` (all if none does)."""
     pool = [o for o, z in seen.items() if z == symbol] or list(seen)
     return min(pool, key=lambda o: distance[o])
+
+
+def replay_errors(cfg: Config, demos: dict, objects, norm, backend: str = "auto") -> dict:
+    """{object: standardised MSE (modalities equal) between its own effects under the
+    demonstrations' actions and placements, replayed in simulation, and the demonstrations'}."""
+    out = {}
+    for name in objects:
+        scene = build_scene(name)
+        engine = make_engine(scene, cfg.sim.n_sub, backend)
+        try:
+            qpos = np.stack([scene.home_qpos(p[:2]) for p in demos["init_pos"]])
+            rec = readings(
+                scene, engine.run(qpos, demos["actions"]).sensordata, cfg.sim.contact_threshold
+            )
+        finally:
+            engine.close()
+        diff = (effects(rec) - demos["effects"]) / norm.effect_std
+        out[name] = float(modality_mse(diff[None])[0])
+    return out
 
 
 def categorise(
@@ -123,21 +204,16 @@ def categorise(
     object-encoder logits."""
     trained, seen = agent.trained, agent.seen_symbols
     demos = demonstrations(cfg, obj, n_demos, seed, backend)
-    match = effect_match(trained, demos, sorted(set(seen.values())))
-    norm = trained.norm
-    replay = {}
-    for name in seen:
-        scene = build_scene(name)
-        engine = make_engine(scene, cfg.sim.n_sub, backend)
-        try:
-            qpos = np.stack([scene.home_qpos(p[:2]) for p in demos["init_pos"]])
-            rec = readings(
-                scene, engine.run(qpos, demos["actions"]).sensordata, cfg.sim.contact_threshold
-            )
-        finally:
-            engine.close()
-        diff = (effects(rec) - demos["effects"]) / norm.effect_std
-        replay[name] = float(modality_mse(diff[None])[0])
+    spread = getattr(agent, "spread", None)
+    if spread is None:
+        warnings.warn(
+            "the agent has no effect spread (saved before it was recorded): effect matching "
+            "falls back to the mean-only MSE, which favours a symbol covering two behaviours",
+            stacklevel=2,
+        )
+    match = effect_match(trained, demos, sorted(set(seen.values())), spread=spread)
+    margin, noise = match.margin
+    replay = replay_errors(cfg, demos, seen, trained.norm, backend)
     names = list(seen)
     logits = visual_logits(trained, cfg, [obj, *names])
     visual = int(symbol_of_logits(logits[0]))
@@ -151,6 +227,15 @@ def categorise(
         # nearest seen object is then only the closest look
         "effect_symbol_carriers": sorted(o for o, z in seen.items() if z == match.symbol),
         "visual_symbol_carriers": sorted(o for o, z in seen.items() if z == visual),
+        # the rule, its score per candidate, and how clearly the winner beat the runner-up
+        "match_rule": match.rule,
+        "candidate_scores": {
+            int(c): float(e) for c, e in zip(match.candidates, match.score, strict=True)
+        },
+        "runner_up_symbol": match.runner_up,
+        "match_margin": margin if np.isfinite(margin) else None,  # None: one candidate
+        "match_margin_noise": noise if np.isfinite(noise) else None,  # None: one demonstration
+        "match_ambiguous": match.ambiguous,
         "candidate_errors": {
             int(c): float(e) for c, e in zip(match.candidates, match.errors, strict=True)
         },
