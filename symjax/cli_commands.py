@@ -214,10 +214,22 @@ def fewshot(args, cfg: Config) -> None:
     write_json(Path(args.out) / f"fewshot_{name}.json", res)
     seen = res["seen_object_symbols"]
     print(f"{name}: {args.demos} demonstrations, action symbols {res['demo_action_symbols']}")
+    rule = res["match_rule"]
     for z, err in res["candidate_errors"].items():
         carriers = ", ".join(o for o, s in seen.items() if s == z) or "-"
         cm = res["candidate_position_errors_cm"][z]
-        print(f"  z_o={z}: effect error {err:.3f} (position {cm:.2f} cm)  seen: {carriers}")
+        score = res["candidate_scores"][z]
+        print(
+            f"  z_o={z}: {rule} {score:.3f}, effect error {err:.3f} (position {cm:.2f} cm)  "
+            f"seen: {carriers}"
+        )
+    if res["runner_up_symbol"] is not None:
+        noise = res["match_margin_noise"]
+        print(
+            f"margin {res['match_margin']:.3f} over z_o={res['runner_up_symbol']} "
+            f"(noise {'unknown' if noise is None else f'{noise:.3f}'})"
+            + (": within noise, the symbol is a guess" if res["match_ambiguous"] else "")
+        )
     print(
         f"effect symbol {res['effect_symbol']} (nearest seen: {res['nearest_seen_by_effect']}); "
         f"visual symbol {res['visual_symbol']} ("
