@@ -124,6 +124,7 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
             "nearest_seen_by_visual",
         )
         carriers = ("effect_symbol_carriers", "visual_symbol_carriers")  # recorded since added
+        carriers += ("match_rule", "match_margin", "match_ambiguous")  # likewise
         res["fewshot"] = {
             o: {k: f[k] for k in (*keys, *carriers) if k in f}
             for o, f in fewshot["fewshot"].items()
