@@ -128,6 +128,9 @@ class PlanConfig:
     fewshot_demos: int = 3  # random exploration interactions per novel object (paper: 3)
     # the demonstrations take push, pick-X, pick-Y in turn (False: each drawn, as in exploration)
     fewshot_cover: bool = True
+    # effect matching's score: "nll" (the demonstrations' likelihood under each symbol's decoded
+    # mean and residual spread) or "mse" (distance to the decoded mean alone)
+    fewshot_rule: str = "nll"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -204,8 +204,8 @@ def categorise(
     object-encoder logits."""
     trained, seen = agent.trained, agent.seen_symbols
     demos = demonstrations(cfg, obj, n_demos, seed, backend)
-    spread = getattr(agent, "spread", None)
-    if spread is None:
+    spread = getattr(agent, "spread", None) if cfg.plan.fewshot_rule == "nll" else None
+    if spread is None and cfg.plan.fewshot_rule == "nll":
         warnings.warn(
             "the agent has no effect spread (saved before it was recorded): effect matching "
             "falls back to the mean-only MSE, which favours a symbol covering two behaviours",

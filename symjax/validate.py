@@ -99,6 +99,13 @@ def check_values(cfg: Config) -> None:
             f"plan.bounds x {p.bounds_x} y {p.bounds_y} must contain sim.workspace x "
             f"{s.workspace_x} y {s.workspace_y}, where tests start and end"
         )
+    for name, v, allowed in (
+        ("plan.fewshot_rule", p.fewshot_rule, ("nll", "mse")),
+        ("dp.sampler", d.sampler, ("ddpm", "ddim")),
+        ("train.epoch_mode", t.epoch_mode, ("scan", "loop", "auto")),
+    ):
+        if v not in allowed:
+            raise ConfigError(f"{name} must be one of {', '.join(allowed)}, got {v!r}")
     _check_reach(cfg)
 
 

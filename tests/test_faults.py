@@ -37,6 +37,8 @@ def refused(res: subprocess.CompletedProcess, *words: str) -> None:
         ("--sim.workspace-x", "1.4 1.9", "sim.workspace"),
         ("--plan.bounds-y", "0.3 -0.3", "plan.bounds_y"),
         ("--plan.bounds-x", "0.5 0.95", "must contain sim.workspace"),
+        ("--plan.fewshot-rule", "vague", "plan.fewshot_rule"),
+        ("--dp.sampler", "euler", "dp.sampler"),
     ],
 )
 def test_bad_values_are_refused_before_any_file_is_written(tmp_path, flag, value, field):
