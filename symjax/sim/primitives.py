@@ -14,6 +14,9 @@ from symjax.sim.scene import GRIPPER_CLOSED, GRIPPER_OPEN, Q_HOME
 
 PUSH, PICK_X, PICK_Y = 0, 1, 2
 PRIMITIVES = ("push", "pick_place_x", "pick_place_y")
+# the tool paths' version, recorded in every dataset's manifest: a dataset of other paths is
+# never resumed as if it were this one's (2: pushes pass over the object and back off first)
+VERSION = 2
 N_PARAMS = 4  # params[K]: direction (rad), lift height (m), tool yaw (rad), max IK residual (m)
 PUSH_HEIGHT = 0.055  # TCP height while pushing: pad bottoms 1 cm above the table
 TALL = 0.10  # objects taller than this (m) are pushed with the pads 1 cm higher
