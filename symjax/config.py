@@ -131,6 +131,22 @@ class PlanConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class CeilingConfig:
+    """The simulator planner (act.ceiling): the ceiling of the primitives themselves, found by
+    greedy predictive sampling with the physics as the model, on the first `tests` seeded tests
+    of each task and object (run 0's, of plan.tests_per_object)."""
+
+    tests: int = 5  # first tests per object and task (plan.tests_per_object where fewer)
+    # directions (rad) around the bearing from the object to its goal, per primitive
+    aim: tuple[float, ...] = (0.0, -0.1, 0.1, -0.25, 0.25)
+    n_dir: int = 0  # more directions on a uniform grid (turned at random each step)
+    lifts: tuple[float, ...] = (0.14,)  # carry heights of the pick-and-places tried (m)
+    keep: int = 4  # screened candidates per test re-run as partial executions (exact outcome)
+    tolerance: float = 0.005  # Task 1 stops once the object is this close to its goal (m)
+    seed: int = 0  # of the grid's turns
+
+
+@dataclasses.dataclass(frozen=True)
 class DiffusionConfig:
     """Diffusion Policy baseline (Chi et al., RSS 2023); defaults = the reference's hybrid image
     policy (train_diffusion_unet_hybrid_workspace.yaml: ResNet-18 with GroupNorm and spatial
@@ -183,6 +199,7 @@ class Config:
     cnmp: CnmpConfig = CnmpConfig()
     plan: PlanConfig = PlanConfig()
     dp: DiffusionConfig = DiffusionConfig()
+    ceiling: CeilingConfig = CeilingConfig()
     # JAX devices for mjx collection and training (1-D mesh, batches split over it); None = all
     # visible (every host's after jax.distributed.initialize()). The cpu backend ignores it.
     devices: int | None = None
@@ -216,6 +233,7 @@ def _debug() -> Config:
             task_objects=("cube",),
             novel_objects=("torus",),
         ),
+        ceiling=CeilingConfig(tests=1, n_dir=2, aim=(0.0,), lifts=(0.14,), keep=2),
         dp=DiffusionConfig(
             down_dims=(16, 32),
             step_embed_dim=16,
@@ -283,6 +301,14 @@ def _paper() -> Config:
         # the paper gives no batch size; 128 as in our runs. The code-usage term works against
         # collapsed bottlenecks; early stopping ends training once no seed's validation improves
         train=TrainConfig(batch_size=128, usage_weight=0.3, patience=100),
+        # a GPU batch holds many more candidates: a finer fan, a grid around it, three lifts
+        ceiling=CeilingConfig(
+            tests=20,
+            aim=(0.0, -0.05, 0.05, -0.1, 0.1, -0.2, 0.2, -0.35, 0.35),
+            n_dir=8,
+            lifts=(0.08, 0.14, 0.20),
+            keep=8,
+        ),
         # ResNet-18 (11.2M) and a (256, 512, 1024) U-Net (64.2M): 257 GFLOP and 33 GB of HLO
         # traffic per step at batch 64 (XLA's cost analysis); at the 30 TFLOP/s and 2 TB/s an
         # H100 reached on the 250M-parameter horizon-50 U-Net of results/paper/baseline (1358

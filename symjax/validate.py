@@ -100,6 +100,26 @@ def check_values(cfg: Config) -> None:
             f"{s.workspace_x} y {s.workspace_y}, where tests start and end"
         )
     _check_reach(cfg)
+    check_ceiling(cfg)
+
+
+def check_ceiling(cfg: Config) -> None:
+    """The simulator planner's values (act.ceiling): counts, directions, carry heights."""
+    c = cfg.ceiling
+    for name, v, least in (("tests", c.tests, 1), ("n_dir", c.n_dir, 0), ("keep", c.keep, 1)):
+        if not (isinstance(v, int) and v >= least):
+            raise ConfigError(f"ceiling.{name} must be a whole number >= {least}, got {v!r}")
+    if not (np.isfinite(c.tolerance) and c.tolerance >= 0):
+        raise ConfigError(f"ceiling.tolerance must be >= 0 (m), got {c.tolerance}")
+    if c.n_dir + len(c.aim) == 0:
+        raise ConfigError("ceiling.n_dir and ceiling.aim leave no direction to try")
+    if not np.isfinite(np.asarray(c.aim, float)).all():
+        raise ConfigError(f"ceiling.aim must be finite angles (rad), got {c.aim}")
+    lo, hi = cfg.sim.lift_range
+    if not c.lifts or not all(lo <= v <= hi for v in c.lifts):
+        raise ConfigError(
+            f"ceiling.lifts must be carry heights within sim.lift_range [{lo}, {hi}], got {c.lifts}"
+        )
 
 
 def _check_reach(cfg: Config) -> None:
