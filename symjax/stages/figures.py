@@ -17,6 +17,7 @@ BARS = (
     ("paper_diffusion_policy", "paper: Diffusion Policy", "navajowhite", "//"),
     ("ik", "ours, IK execution (ceiling)", "tab:green", ""),
     ("oracle", "recorded-mean oracle (ceiling)", "tab:purple", ""),
+    ("simulator", "simulator planner (ceiling)", "tab:olive", ""),
     ("do_nothing", "do nothing", "tab:gray", ""),
 )
 PAPER = {"task1": paper.TASK1_CM, "task2": paper.TASK2_PCT}

@@ -1,13 +1,16 @@
 """The planning ceiling: Tasks 1 and 2 with oracle parts in place of the learned ones, on the same
 seeded tests, planner, execution loop and success rule as Table II.
 
-Per seen object, two rows to set beside the agent's own (Table II: the decoder's library executed
+Per task object, three rows to set beside the agent's own (Table II: the decoder's library executed
 by the CNMP):
   ik      the decoder's library, each action symbol executed by exact IK as the exploration
           primitive its training interactions had (`IkController`): what the CNMP costs
   oracle  a library of the recorded interactions' mean effects per primitive x direction sector x
           lift band (`data_library`), executed by exact IK: what planning over averaged effects
           can reach at all
+  simulator  no library and no learning: the simulator itself as the model (act.ceiling),
+          greedy over exact-IK primitives on the first `ceiling.tests` tests: what the
+          primitives can reach at all
 Stage `oracle` of `symjax reproduce` (writes plan/oracle_results.json).
 """
 
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from symjax.act import ceiling
 from symjax.act.oracle import IkController, data_library, symbol_table
 from symjax.act.records import with_method
 from symjax.act.run_tasks import object_symbol, run_tests
@@ -75,11 +79,21 @@ def main(
                     f"[oracle] {obj:<8} {method:<7} task 1 {e1:6.2f} cm  task 2 {s2:5.1f} %",
                     flush=True,
                 )
+    for obj in cfg.plan.task_objects:  # the ceiling of the primitives: no agent in it
+        r = ceiling.run_tests(cfg, obj, backend)
+        results.add(obj, "simulator", r)
+        records += with_method(r["records"], "simulator")
+        if progress:
+            e1, s2 = r["task1_errors_cm"].mean(), 100 * r["task2_success"].mean()
+            print(
+                f"[oracle] {obj:<8} simulator task 1 {e1:6.2f} cm  task 2 {s2:5.1f} %", flush=True
+            )
     res = {
         "preset": cfg.preset,
         "methods": list(METHODS),
         **results.to_json(),
         "tests_per_object": cfg.plan.tests_per_object,
+        "simulator_tests": min(cfg.ceiling.tests, cfg.plan.tests_per_object),
         "runs": cfg.plan.runs,
     }
     write_jsonl(out / TESTS, records)

@@ -244,7 +244,10 @@ def render_report(res: dict, train: dict | None, cnmp: dict | None, fewshot: dic
                 "the exploration primitive it stands for (what the CNMP costs). *Recorded-mean "
                 "oracle*: a library of the recorded interactions' mean effects per primitive, "
                 "direction sector and lift band, executed by exact IK (what planning over "
-                "averaged effects reaches).",
+                "averaged effects reaches). *Simulator planner*: no learning; each step the "
+                "candidate primitives (direction, lift, partial time) are simulated from the "
+                "test's state and the best by the task's score is executed, on the first tests "
+                "of each set (its n): what the primitives allow at all.",
                 "",
             ]
     novel = [o for o in res.get("task1_error_cm", {}) if o in (fewshot or {}).get("fewshot", {})]

@@ -10,6 +10,7 @@ METHODS = (
     ("visual", "ours, visual symbol"),
     ("ik", "ours, IK execution (ceiling)"),
     ("oracle", "recorded-mean oracle (ceiling)"),
+    ("simulator", "simulator planner (ceiling of the primitives)"),
     ("diffusion_policy", "Diffusion Policy"),
     ("do_nothing", "do nothing"),
 )

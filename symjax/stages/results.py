@@ -21,7 +21,7 @@ from symjax.stages.stats import error_interval, success_interval, summary
 TASKS = (("task1", "task1_error_cm", 500.0), ("task2", "task2_success_pct", 100.0))
 TABLE_KEYS = tuple(key for _, key, _ in TASKS)
 METHODS = ("ours", "diffusion_policy", "visual")  # the methods of Tables II and III
-ORACLE_METHODS = ("ik", "oracle")  # the planning ceiling's rows (stages/oracle.py)
+ORACLE_METHODS = ("ik", "oracle", "simulator")  # the planning ceiling's rows (stages/oracle.py)
 
 
 def _nested() -> dict:
