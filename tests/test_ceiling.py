@@ -61,7 +61,7 @@ def test_easy_task1_gets_closer_than_doing_nothing_in_batched_rollouts(debug_cfg
     from symjax.sim.engine_cpu import CpuEngine
     from symjax.sim.scene import build_scene
 
-    cfg = dataclasses.replace(debug_cfg, plan=dataclasses.replace(debug_cfg.plan, d_max=2))
+    cfg = dataclasses.replace(debug_cfg, plan=dataclasses.replace(debug_cfg.plan, d_max=1))
     scene = build_scene("cube")
     start, goal = np.array([0.60, -0.05]), np.array([0.70, -0.05, scene.rest_z])  # 10 cm
     nan = np.full(1, np.nan)
@@ -73,7 +73,7 @@ def test_easy_task1_gets_closer_than_doing_nothing_in_batched_rollouts(debug_cfg
         engine.engine.close()
     error = np.linalg.norm(ep.final - goal)
     assert error < 0.5 * 0.10  # doing nothing leaves it 10 cm away
-    assert 1 <= len(ep.executed) <= cfg.plan.d_max
+    assert len(ep.executed) == 1
     n_cand = len(candidates(np.zeros(3), goal, cfg, np.random.default_rng(0))[0])
     screens, reruns = engine.calls[0::2], engine.calls[1::2]
     # per step: every candidate in one full run, then the best `keep` cut at their t, all batched

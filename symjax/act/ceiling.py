@@ -27,7 +27,9 @@ from symjax.config import Config
 from symjax.sim.primitives import PICK_X, PICK_Y, PRIMITIVES, PUSH
 from symjax.validate import check_ceiling
 
-ROWS = 32  # IK batches are padded to a multiple of this: few compiled sizes
+# IK rows per call, padded: one compiled size, and below the size at which XLA splits a batch
+# over threads (act.execute.PARTIAL_CHUNK), so a row's path never depends on its batch
+ROWS = PARTIAL_CHUNK
 MISSED = 1.0  # m added to a Task 2 score that is not stacked: any stack beats any miss
 
 
@@ -111,21 +113,20 @@ def _at_home(scene, qpos: np.ndarray) -> np.ndarray:
 
 
 def _trajectories_padded(cfg: Config, p0, half, prim, direction, lift) -> np.ndarray:
-    """Exact-IK joint paths [R, T, 7] (act.oracle's, as IkController runs them), in batches
-    padded to a multiple of ROWS."""
+    """Exact-IK joint paths [R, T, 7] (act.oracle's, as IkController runs them), in calls of
+    ROWS rows (the last padded)."""
     import jax.numpy as jnp
 
-    n = len(prim)
+    fn, n = _trajectories(cfg.sim), len(prim)
     pad = -n % ROWS
     fill = lambda x: np.concatenate([x, np.repeat(x[:1], pad, axis=0)])  # noqa: E731
-    out = _trajectories(cfg.sim)(
-        jnp.asarray(fill(np.asarray(p0, np.float32))),
-        jnp.asarray(half, jnp.float32),
-        jnp.asarray(fill(prim)),
-        jnp.asarray(fill(direction.astype(np.float32))),
-        jnp.asarray(fill(lift.astype(np.float32))),
-    )
-    return np.asarray(out, np.float32)[:n]
+    args = [fill(np.asarray(p0, np.float32)), fill(prim)]
+    args += [fill(x.astype(np.float32)) for x in (direction, lift)]
+    out = []
+    for lo in range(0, n + pad, ROWS):
+        p, pr, d, h = (jnp.asarray(a[lo : lo + ROWS]) for a in args)
+        out.append(np.asarray(fn(p, jnp.asarray(half, jnp.float32), pr, d, h), np.float32))
+    return np.concatenate(out)[:n]
 
 
 def _run(members, rows_test, qpos, ctrl):
