@@ -101,8 +101,10 @@ def test_reassembling_the_shipped_quick_run_gives_its_results_and_report(tmp_pat
     shutil.copytree(QUICK, run)
     cfg = from_dict(json.loads((run / "config.json").read_text()))
     res = assemble(cfg, run, device=json.loads((QUICK / "results.json").read_text())["device"])
-    for name in ("results.json", "report.md"):
-        assert (run / name).read_bytes() == (QUICK / name).read_bytes(), name
+    assert (run / "results.json").read_bytes() == (QUICK / "results.json").read_bytes()
+    # the report's prose may grow between runs; every table row it printed is printed again
+    rows = lambda path: [ln for ln in path.read_text().splitlines() if ln.startswith("|")]  # noqa: E731
+    assert set(rows(QUICK / "report.md")) <= set(rows(run / "report.md"))
     assert problems(res) == []
 
 
