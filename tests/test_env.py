@@ -137,7 +137,7 @@ class PushPolicy:
             p = pos[:, -1]
             d = np.arctan2(goal[:, 1] - p[:, 1], goal[:, 0] - p[:, 0]).astype(np.float32)
             B = len(p)
-            half = jnp.asarray(build_scene("cube").half_extent, jnp.float32)
+            half = jnp.tile(jnp.asarray(build_scene("cube").half_extent, jnp.float32), (B, 1))
             self.ref = np.asarray(
                 self.make(jnp.asarray(p), half, jnp.full(B, PUSH), jnp.asarray(d), jnp.zeros(B))
             )

@@ -95,7 +95,10 @@ def needs_replan(measured: np.ndarray, expected: np.ndarray, delta: float) -> bo
 
 
 class Controller(Protocol):
-    """What executes an action symbol: the CNMP (train.inference) or exact IK (act.oracle)."""
+    """What executes an action symbol: the CNMP (train.inference) or exact IK (act.oracle). One
+    whose class sets `needs_shape = True` (exact IK) is also given, as keywords, each row's
+    object half extents (half_extent [B, 3]) and job (groups [B]), so that one call serves
+    every object."""
 
     def trajectory(self, z_o, z_a, p0, theta0_raw) -> np.ndarray:
         """Joint trajectories [B, T, 7] of action symbols z_a [B] from object positions p0."""
@@ -222,14 +225,20 @@ def _by_identity(items, key) -> list[list]:
 
 def _controls(cfg: Config, jobs, episodes, active, steps, chunk: int | None) -> dict:
     """{(job, test): partial execution [T + epilogue, 7]} of every active test's next step: one
-    controller call per distinct controller (the CNMP's rows do not depend on the batch), the
-    partial executions in chunks (`_partial`, PARTIAL_CHUNK)."""
+    controller call per distinct controller (the CNMP's rows do not depend on the batch; exact
+    IK computes each job's rows as that job alone would), the partial executions in chunks
+    (`_partial`, PARTIAL_CHUNK)."""
     traj = {}
     for rows in _by_identity(active, lambda a: jobs[a[0]].controller):
         z_o = np.array([jobs[j].z_o for j, _ in rows])
         z_a = np.array([steps[a][0] for a in rows])
         p_now = np.stack([episodes[j][i].final for j, i in rows])
-        out = jobs[rows[0][0]].controller.trajectory(z_o, z_a, p_now, HOME_CTRL)  # [n, T, 7]
+        controller = jobs[rows[0][0]].controller
+        shape = {}
+        if getattr(controller, "needs_shape", False):
+            shape["half_extent"] = np.stack([jobs[j].scene.half_extent for j, _ in rows])
+            shape["groups"] = np.array([j for j, _ in rows])
+        out = controller.trajectory(z_o, z_a, p_now, HOME_CTRL, **shape)  # [n, T, 7]
         traj.update(zip(rows, np.asarray(out, np.float32), strict=True))
     per_job = _by_identity(active, lambda a: jobs[a[0]])
     alone = [rows for rows in per_job if chunk is None or len(rows) > chunk]

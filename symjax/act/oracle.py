@@ -99,34 +99,63 @@ def _trajectories(sim: SimConfig):
             p0, half, prim, direction, lift, sim.T, sim.distance, sim.ik_iters
         )[0]
 
-    return jax.jit(jax.vmap(one, in_axes=(0, None, 0, 0, 0)))
+    return jax.jit(jax.vmap(one))
+
+
+# Rows per call of the IK when the rows of several groups share calls. XLA's vmapped IK rounds a
+# row the same in every call of 2 to 64 rows, differently alone or in a call of 128 (split over
+# threads; measured on a 2-core CPU): a group's rows padded to its own power-of-two size, as
+# each scene's batch was, thus get the same values in padded chunks of 32, save a group of one
+# or of more than 32 rows, which keeps a call of its own.
+IK_CHUNK = 32
+
+
+def _pow2(n: int) -> int:
+    return 1 << max(n - 1, 0).bit_length()
 
 
 @dataclasses.dataclass(frozen=True)
 class IkController:
-    """Executes action symbols as their exploration primitives on one object (half_extent [3],
-    m), with the controller interface of the CNMP's `Controller.trajectory`."""
+    """Executes action symbols as their exploration primitives, with the controller interface of
+    the CNMP's `Controller.trajectory`; half_extent [3] (m): the object's, or None when each
+    call gives every row's (`execute_jobs` does: `needs_shape`)."""
 
     table: ActionTable
-    half_extent: np.ndarray
+    half_extent: np.ndarray | None
     sim: SimConfig
+    needs_shape = True  # execute_jobs passes each row's half extents and job
 
-    def trajectory(self, z_o, z_a, p0, theta0_raw=None) -> np.ndarray:
-        """Joint trajectories [n, T, 7] of symbols z_a [n] from object positions p0 [n, 3];
-        z_o and the start pose are those of the data (every primitive starts at home)."""
+    def trajectory(self, z_o, z_a, p0, theta0_raw=None, half_extent=None, groups=None):
+        """Joint trajectories [n, T, 7] of symbols z_a [n] from object positions p0 [n, 3] of
+        objects of half extents half_extent [n, 3] or [3] (default: the controller's); z_o and
+        the start pose are those of the data (every primitive starts at home). groups [n]: the
+        batch each row belongs to (default: one); every row comes out as in a call of its
+        group's rows alone, padded to a power of two."""
         import jax.numpy as jnp
 
         z_a = np.atleast_1d(np.asarray(z_a, int))
         n = len(z_a)
-        pad = (1 << max(n - 1, 0).bit_length()) - n  # batches in powers of two: few compiles
-        z_a = np.pad(z_a, (0, pad), mode="edge")
-        p0 = np.pad(np.broadcast_to(np.asarray(p0, np.float32), (n, 3)), ((0, pad), (0, 0)), "edge")
+        half = self.half_extent if half_extent is None else half_extent
         t = self.table
-        ctrl = _trajectories(self.sim)(
-            jnp.asarray(p0),
-            jnp.asarray(self.half_extent, jnp.float32),
-            jnp.asarray(t.primitive[z_a]),
-            jnp.asarray(t.direction[z_a], jnp.float32),
-            jnp.asarray(t.lift[z_a], jnp.float32),
+        args = (
+            np.broadcast_to(np.asarray(p0, np.float32), (n, 3)),
+            np.broadcast_to(np.asarray(half, np.float32), (n, 3)),
+            t.primitive[z_a],
+            t.direction[z_a].astype(np.float32),
+            t.lift[z_a].astype(np.float32),
         )
-        return np.asarray(ctrl, np.float32)[:n]
+        groups = np.zeros(n, int) if groups is None else np.asarray(groups)
+        _, where, counts = np.unique(groups, return_inverse=True, return_counts=True)
+        size = counts[where]  # per row, its group's size
+        alone = (size == 1) | (size > IK_CHUNK)
+        calls = [(np.nonzero(groups == g)[0], None) for g in dict.fromkeys(groups[alone])]
+        shared = np.nonzero(~alone)[0]
+        calls += [(shared[lo : lo + IK_CHUNK], IK_CHUNK) for lo in range(0, len(shared), IK_CHUNK)]
+        fn = _trajectories(self.sim)
+        out = np.zeros((n, self.sim.T, 7), np.float32)
+        for rows, width in calls:
+            pad = (width or _pow2(len(rows))) - len(rows)
+            x = [jnp.asarray(np.pad(a[rows], [(0, pad)] + [(0, 0)] * (a.ndim - 1), "edge"))
+                 for a in args]  # fmt: skip
+            out[rows] = np.asarray(fn(*x), np.float32)[: len(rows)]
+        return out

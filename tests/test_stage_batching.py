@@ -1,0 +1,45 @@
+"""Exact IK serves several objects in one call with each row as in its own object's batch."""
+
+import numpy as np
+
+
+def test_ik_controller_rows_of_several_objects_equal_their_own_batches(sim_cfg):
+    """One call with per-row half extents and groups equals, row for row and bit for bit, each
+    group's call alone with its object's half extent, padded to a power of two (as each scene's
+    batch called it): a group of one alone, the others sharing padded chunks."""
+    import jax
+    import jax.numpy as jnp
+
+    from symjax.act.oracle import ActionTable, IkController, _pow2
+    from symjax.sim.primitives import primitive_trajectory
+    from symjax.sim.scene import build_scene
+
+    rng = np.random.default_rng(0)
+    A = 6
+    table = ActionTable(rng.integers(0, 3, A), rng.uniform(-3, 3, A), rng.uniform(0, 0.1, A),
+                        np.ones(A, int))  # fmt: skip
+    objs = ("cube", "block_x", "block_z")
+    sizes = (3, 1, 2)
+    groups = np.repeat(np.arange(3), sizes)
+    half = np.stack([build_scene(objs[g]).half_extent for g in groups])
+    z_a = rng.integers(0, A, len(groups))
+    p0 = np.c_[rng.uniform(0.4, 0.6, (len(groups), 2)), np.full(len(groups), 0.03)]
+    both = IkController(table, None, sim_cfg).trajectory(None, z_a, p0, None, half, groups)
+
+    def one(p, h, prim, d, lift):
+        return primitive_trajectory(p, h, prim, d, lift, sim_cfg.T, sim_cfg.distance,
+                                    sim_cfg.ik_iters)[0]  # fmt: skip
+
+    old = jax.jit(jax.vmap(one, in_axes=(0, None, 0, 0, 0)))  # one object's half extent
+    for g, obj in enumerate(objs):
+        rows = np.nonzero(groups == g)[0]
+        own = IkController(table, build_scene(obj).half_extent, sim_cfg)
+        np.testing.assert_array_equal(both[rows], own.trajectory(None, z_a[rows], p0[rows]))
+        pad = _pow2(len(rows)) - len(rows)
+        idx = np.pad(rows, (0, pad), mode="edge")
+        ref = old(jnp.asarray(p0[idx], jnp.float32),
+                  jnp.asarray(build_scene(obj).half_extent, jnp.float32),
+                  jnp.asarray(table.primitive[z_a[idx]]),
+                  jnp.asarray(table.direction[z_a[idx]], jnp.float32),
+                  jnp.asarray(table.lift[z_a[idx]], jnp.float32))  # fmt: skip
+        np.testing.assert_array_equal(both[rows], np.asarray(ref)[: len(rows)])
