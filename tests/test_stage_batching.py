@@ -1,6 +1,12 @@
-"""Exact IK serves several objects in one call with each row as in its own object's batch."""
+"""The oracle and few-shot stages batched over the stage give the per-scene batching's records test
+by test; exact IK serves several objects in one call with each row as in its own object's batch."""
+
+import dataclasses
 
 import numpy as np
+import pytest
+
+from symjax.io import read_jsonl
 
 
 def test_ik_controller_rows_of_several_objects_equal_their_own_batches(sim_cfg):
@@ -43,3 +49,27 @@ def test_ik_controller_rows_of_several_objects_equal_their_own_batches(sim_cfg):
                   jnp.asarray(table.direction[z_a[idx]], jnp.float32),
                   jnp.asarray(table.lift[z_a[idx]], jnp.float32))  # fmt: skip
         np.testing.assert_array_equal(both[rows], np.asarray(ref)[: len(rows)])
+
+
+@pytest.fixture(scope="module")
+def small_run(debug_run):
+    """The debug run with 3 tests per task (several target heights in Task 2) on both training
+    objects, 2 steps at most."""
+    cfg, root, ds, agent = debug_run
+    plan = dataclasses.replace(cfg.plan, tests_per_object=3, task_objects=ds.objects, d_max=2)
+    return dataclasses.replace(cfg, plan=plan), root, ds, agent
+
+
+def test_oracle_stage_batching_equals_scene_batching_record_by_record(small_run, tmp_path):
+    from symjax.stages.oracle import TESTS, main
+
+    cfg, _, ds, agent = small_run
+    res = {}
+    for mode in ("scene", "stage"):
+        res[mode] = main(cfg, ds, agent, tmp_path / mode, "cpu", progress=False, batching=mode)
+    old, new = read_jsonl(tmp_path / "scene" / TESTS), read_jsonl(tmp_path / "stage" / TESTS)
+    assert len(old) == 2 * 2 * 2 * 3  # objects x rows x tasks x tests
+    assert new == old
+    assert res["stage"]["task1_error_cm"] == res["scene"]["task1_error_cm"]
+    assert any(r["steps"] for r in new)  # something was executed
+    assert len({r["target_height"] for r in new if r["task"] == 2}) > 1  # several scenes

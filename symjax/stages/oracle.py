@@ -17,10 +17,9 @@ from pathlib import Path
 
 from symjax.act.oracle import IkController, data_library, symbol_table
 from symjax.act.records import with_method
-from symjax.act.run_tasks import object_symbol, run_tests
+from symjax.act.run_tasks import object_symbol, run_stage
 from symjax.config import Config
 from symjax.io import write_json, write_jsonl
-from symjax.sim.scene import build_scene
 from symjax.stages.results import ORACLE_METHODS, TaskTable
 from symjax.train.data import make_splits
 from symjax.train.evaluate import symbols
@@ -49,32 +48,40 @@ def oracle_agents(cfg: Config, ds, agent) -> dict:
 
 
 def main(
-    cfg: Config, ds, agent, out: str | Path, backend: str = "auto", progress: bool = True
+    cfg: Config,
+    ds,
+    agent,
+    out: str | Path,
+    backend: str = "auto",
+    progress: bool = True,
+    batching: str = "stage",
 ) -> dict:
     """The two oracle rows for every task object, on the dataset `ds` the agent was trained on
-    -> out/oracle_results.json."""
+    -> out/oracle_results.json (`batching`: run_tasks.run_specs', "stage": every test of every
+    object and row steps together)."""
     out = Path(out)
     parts = oracle_agents(cfg, ds, agent)
-    results, records = TaskTable(), []
+    # one controller per row, each call given its rows' objects (IkController.needs_shape)
+    ik = {m: IkController(table, None, cfg.sim) for m, (_, table) in parts.items()}
+    agents, methods = [], []
     for obj in cfg.plan.task_objects:
-        half = build_scene(obj).half_extent
-        visual = object_symbol(agent.trained, obj, cfg)
-        lib, table = parts["ik"]
-        runs = {"ik": (visual, lib, IkController(table, half, cfg.sim))}
+        agents.append((obj, object_symbol(agent.trained, obj, cfg), parts["ik"][0], ik["ik"]))
+        methods.append("ik")
         if obj in ds.objects:  # the recorded library knows only the training objects
-            lib, table = parts["oracle"]
-            runs["oracle"] = (ds.objects.index(obj), lib, IkController(table, half, cfg.sim))
-        for method, (z_o, lib, ctl) in runs.items():
-            r = run_tests(cfg, obj, z_o, lib, ctl, backend, progress=progress)
-            results.add(obj, method, r)
-            records += with_method(r["records"], method)
-            if progress:
-                e1 = results.tables["task1_error_cm"][obj][method]["mean"]
-                s2 = results.tables["task2_success_pct"][obj][method]["mean"]
-                print(
-                    f"[oracle] {obj:<8} {method:<7} task 1 {e1:6.2f} cm  task 2 {s2:5.1f} %",
-                    flush=True,
-                )
+            agents.append((obj, ds.objects.index(obj), parts["oracle"][0], ik["oracle"]))
+            methods.append("oracle")
+    runs = run_stage(cfg, agents, backend, progress=progress, batching=batching)
+    results, records = TaskTable(), []
+    for (obj, *_), method, r in zip(agents, methods, runs, strict=True):
+        results.add(obj, method, r)
+        records += with_method(r["records"], method)
+        if progress:
+            e1 = results.tables["task1_error_cm"][obj][method]["mean"]
+            s2 = results.tables["task2_success_pct"][obj][method]["mean"]
+            print(
+                f"[oracle] {obj:<8} {method:<7} task 1 {e1:6.2f} cm  task 2 {s2:5.1f} %",
+                flush=True,
+            )
     res = {
         "preset": cfg.preset,
         "methods": list(METHODS),
