@@ -73,3 +73,15 @@ def test_oracle_stage_batching_equals_scene_batching_record_by_record(small_run,
     assert res["stage"]["task1_error_cm"] == res["scene"]["task1_error_cm"]
     assert any(r["steps"] for r in new)  # something was executed
     assert len({r["target_height"] for r in new if r["task"] == 2}) > 1  # several scenes
+
+
+def test_fewshot_stage_batching_equals_scene_batching_record_by_record(small_run, tmp_path):
+    from symjax.stages.table3 import TESTS, main
+
+    cfg, _, _, agent = small_run
+    objs = ("torus", "cylinder")
+    for mode in ("scene", "stage"):
+        main(cfg, agent, tmp_path / mode, "cpu", objects=objs, batching=mode)
+    old, new = read_jsonl(tmp_path / "scene" / TESTS), read_jsonl(tmp_path / "stage" / TESTS)
+    assert len(old) == len(objs) * 2 * 2 * 3  # objects x symbols x tasks x tests
+    assert new == old

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from symjax.act.records import with_method
-from symjax.act.run_tasks import run_tests
+from symjax.act.run_tasks import run_stage
 from symjax.config import Config
 from symjax.fewshot import categorise
 from symjax.io import write_json, write_jsonl
@@ -34,34 +34,38 @@ def main(
     backend: str = "auto",
     objects=None,
     progress: bool = False,
+    batching: str = "stage",
 ) -> dict:
     """Categorise every novel object and run both tasks with each symbol -> fewshot_results.json
-    (`progress`: a bar over each object's tests)."""
+    (`progress`: a bar over the tests; `batching`: run_tasks.run_specs', "stage": every test of
+    every object and symbol steps together)."""
     out = Path(out)
     objects = list(objects or cfg.plan.novel_objects)
     names = [resolve_object(o).name for o in objects]  # unknown objects fail before any work
-    fewshot, pvals, results, records = {}, {"task1": {}, "task2": {}}, TaskTable(), []
+    fewshot = {name: categorise(cfg, agent, obj, cfg.plan.fewshot_demos, backend=backend)
+               for obj, name in zip(objects, names, strict=True)}  # fmt: skip
+    # the same symbol on the same seeded tests plans and executes identically: run it once
+    symbols = {}  # (object, symbol) -> its index in agents
+    agents, which = [], {}  # which: (name, method) -> the index of its run
     for obj, name in zip(objects, names, strict=True):
-        cat = categorise(cfg, agent, obj, cfg.plan.fewshot_demos, backend=backend)
-        fewshot[name] = cat
-        runs = {}
+        cat = fewshot[name]
         for method, z_o in (("ours", cat["effect_symbol"]), ("visual", cat["visual_symbol"])):
-            same = method == "visual" and z_o == cat["effect_symbol"]
-            # the same symbol on the same seeded tests plans and executes identically
-            runs[method] = (
-                runs["ours"]
-                if same
-                else run_tests(
-                    cfg, obj, z_o, agent.library, agent.controller, backend, progress=progress
-                )
-            )
-            results.add(name, method, runs[method])
-            records += with_method(runs[method]["records"], method)
+            if (obj, z_o) not in symbols:
+                symbols[(obj, z_o)] = len(agents)
+                agents.append((obj, z_o, agent.library, agent.controller))
+            which[(name, method)] = symbols[(obj, z_o)]
+    runs = run_stage(cfg, agents, backend, progress=progress, batching=batching)
+    pvals, results, records = {"task1": {}, "task2": {}}, TaskTable(), []
+    for name in names:
+        ours, visual = (runs[which[(name, m)]] for m in ("ours", "visual"))
+        for method, r in (("ours", ours), ("visual", visual)):
+            results.add(name, method, r)
+            records += with_method(r["records"], method)
         pvals["task1"][name] = paired_t_pvalue(
-            runs["ours"]["task1_errors_cm"].ravel(), runs["visual"]["task1_errors_cm"].ravel()
+            ours["task1_errors_cm"].ravel(), visual["task1_errors_cm"].ravel()
         )
         pvals["task2"][name] = mcnemar_pvalue(
-            runs["ours"]["task2_success"].ravel(), runs["visual"]["task2_success"].ravel()
+            ours["task2_success"].ravel(), visual["task2_success"].ravel()
         )
     tables = results.to_json()
     figure = _figure(tables["task1_error_cm"], tables["task2_success_pct"], out / "figures")
