@@ -1,7 +1,8 @@
 """The action-bit ablation: s_a in {4, 5, 6}, Task 1 error per object and planning time (figure).
 
 Stage `ablation` of `symjax reproduce` (writes ablation/ under the run).
-Each s_a trains its own `ours` network (first seed), library and CNMP, then runs Task 1.
+Each s_a trains its own `ours` network (first seed), library and CNMP, then runs Task 1 (every
+object's tests stepping together).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from symjax.act.agent import build_agent
-from symjax.act.run_tasks import object_symbol, run_tests
+from symjax.act.run_tasks import object_symbol, run_stage
 from symjax.config import Config
 from symjax.io import write_json
 from symjax.train.loop import train_variant
@@ -52,13 +53,12 @@ def main(
                 progress=progress,
             )
             agent = build_agent(c, ds, trained, out / f"s_a{s_a}" / "agent", progress=progress)
-        trained = agent.trained
-        errors, times = {}, []
-        for obj in c.plan.task_objects:
-            z_o = object_symbol(trained, obj, c)
-            r = run_tests(c, obj, z_o, agent.library, agent.controller, backend, tasks=(1,))
-            errors[obj] = float(r["task1_errors_cm"].mean())  # over runs and tests
-            times += r["plan_ms"]
+        objs = c.plan.task_objects
+        agents = [(o, object_symbol(agent.trained, o, c), agent.library, agent.controller)
+                  for o in objs]  # fmt: skip
+        runs = run_stage(c, agents, backend, tasks=(1,))  # every object's tests together
+        errors = {o: float(r["task1_errors_cm"].mean()) for o, r in zip(objs, runs, strict=True)}
+        times = [t for r in runs for t in r["plan_ms"]]
         res[str(s_a)] = {"task1_error_cm": errors, "plan_time_ms": float(np.median(times))}
     figure = _figure(res, out)
     summary = {"bit_ablation": res, "figures": [figure] if figure else []}
