@@ -8,6 +8,7 @@ from typing import Any
 
 SEEN_OBJECTS = ("ball", "cube", "block_x", "block_y", "block_z")
 NOVEL_OBJECTS = ("torus", "t_block", "cylinder", "u_block", "wide_block")
+DP_OBS = ("image", "lowdim")  # the Diffusion Policy's observation variants
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,6 +138,9 @@ class DiffusionConfig:
     softmax, To = 2, H = 16, 8 actions executed, DDPM x 100) except the schedule length, the
     crop (of a 64 px depth image), the stem pool and the U-Net widths (the paper preset's)."""
 
+    # image: the hybrid policy (depth image + low-dim state); lowdim: the reference's low-dim
+    # policy (object positions, joint commands and goal alone; no image encoder)
+    obs: str = "image"
     # receding horizon: observe n_obs_steps control points, predict horizon, execute n_action_steps
     n_obs_steps: int = 2
     horizon: int = 16

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from symjax.config import Config
+from symjax.config import DP_OBS, Config
 
 # the UR10e's tool reaches the table top, pointing down, between these distances from its base (m)
 REACH = (0.30, 1.15)
@@ -77,6 +77,8 @@ def check_values(cfg: Config) -> None:
                     ("dp.steps_per_epoch", d.steps_per_epoch)):  # fmt: skip
         if not (np.isfinite(v) and v >= 0):
             raise ConfigError(f"{name} must be >= 0, got {v}")
+    if d.obs not in DP_OBS:
+        raise ConfigError(f"dp.obs must be one of {', '.join(DP_OBS)}, got {d.obs!r}")
     if d.inference_steps > d.train_steps:
         raise ConfigError(
             f"dp.inference_steps ({d.inference_steps}) must not exceed dp.train_steps "

@@ -81,30 +81,35 @@ def check_dataset(ds: Dataset) -> None:
         )
 
 
-def dp_arrays(ds: Dataset, rows: np.ndarray, norm: DPNorm) -> dict[str, np.ndarray]:
+def dp_arrays(
+    ds: Dataset, rows: np.ndarray, norm: DPNorm, depth: bool = True
+) -> dict[str, np.ndarray]:
     """Normalised arrays of rows that training windows are cut from: depth [N, 64, 64]
-    (standardised), actions [N, T, 7], positions [N, T, 3] and goal [N, 3] = positions[:, -1]
-    (in [-1, 1])."""
+    (standardised; only when `depth`), actions [N, T, 7], positions [N, T, 3] and goal [N, 3] =
+    positions[:, -1] (in [-1, 1])."""
     a = ds.arrays
     pos = norm.positions(a["positions"][rows])
-    return {
-        "depth": norm.depth(a["depth"][rows]),
+    out = {
         "actions": norm.actions(a["actions"][rows]),
         "positions": pos,
         "goal": pos[:, -1].copy(),
     }
+    if depth:
+        out["depth"] = norm.depth(a["depth"][rows])
+    return out
 
 
 @functools.partial(jax.jit, static_argnums=(0, 6, 7, 8, 9, 10, 11))
 def _sample(graphdef, params, rest, depth, lowdim, key, H, crop, n_train, timesteps, sampler, clip):
     model = nnx.merge(graphdef, params, rest)
-    cond = model.condition(center_crop(depth, crop), lowdim)  # once, for every denoising step
+    image = None if depth is None else center_crop(depth, crop)
+    cond = model.condition(image, lowdim)  # once, for every denoising step
 
     def eps_fn(x, t):
         return model(x, t, cond)
 
     acp = jnp.asarray(alphas_cumprod(n_train))
-    return sample(eps_fn, key, (depth.shape[0], H, 7), acp, np.asarray(timesteps), sampler, clip)
+    return sample(eps_fn, key, (lowdim.shape[0], H, 7), acp, np.asarray(timesteps), sampler, clip)
 
 
 @dataclasses.dataclass
@@ -118,16 +123,16 @@ class Policy:
     cfg: DiffusionConfig
 
     def sample(self, depth, pos, cmd, goal, key: jax.Array, ctrl_range=None) -> np.ndarray:
-        """Action chunks [B, H, 7] (rad, gripper m) for the observation: depth [B, 64, 64] (m),
-        the object's positions pos [B, n_obs, 3] (m) and the joint commands cmd [B, n_obs, 7] at
-        the last n_obs control points (oldest first), goals [B, 3] (m); with the config's sampler
-        and step count; clipped to the training range and, when given, to ctrl_range [7, 2]
-        (joint limits, gripper range)."""
+        """Action chunks [B, H, 7] (rad, gripper m) for the observation: depth [B, 64, 64] (m;
+        ignored, and may be None, for a low-dim policy), the object's positions pos
+        [B, n_obs, 3] (m) and the joint commands cmd [B, n_obs, 7] at the last n_obs control
+        points (oldest first), goals [B, 3] (m); with the config's sampler and step count;
+        clipped to the training range and, when given, to ctrl_range [7, 2] (joint limits,
+        gripper range)."""
         c, nm = self.cfg, self.norm
         ts = tuple(int(t) for t in inference_timesteps(c.train_steps, c.inference_steps))
         lowdim = obs_lowdim(nm.positions(pos), nm.actions(cmd), nm.positions(goal))
-        depth = nm.depth(depth)
-        B = depth.shape[0]
+        B = lowdim.shape[0]
         n = 1 << max(B - 1, 0).bit_length()  # batch sizes in powers of 2: few compiles
 
         def pad(x):
@@ -137,7 +142,7 @@ class Policy:
             self.graphdef,
             self.params,
             self.rest,
-            jnp.asarray(pad(depth)),
+            jnp.asarray(pad(nm.depth(depth))) if c.obs == "image" else None,
             jnp.asarray(pad(lowdim.astype(np.float32))),
             key,
             c.horizon,

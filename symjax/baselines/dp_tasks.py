@@ -145,7 +145,11 @@ def dp_execute(
         start = home_start(scene, qpos)
         p_now = qpos[:, q : q + 3]
         goal_k = subgoals(p_now, goals, np.maximum(counts - k, 1))
-        depth = depth_images(scene, start, s.camera_height, s.depth_size, s.camera_fovy)
+        depth = (  # a low-dim policy sees no image
+            depth_images(scene, start, s.camera_height, s.depth_size, s.camera_fovy)
+            if c.obs == "image"
+            else None
+        )
         # every test is sampled and simulated (finished ones hold still) so shapes never change
         carry, _ = execution(
             scene, engine, policy, start, depth, goal_k, active, jax.random.fold_in(key, k),

@@ -36,11 +36,12 @@ def denoise_loss(
     model, batch: dict, key: jax.Array, acp: jax.Array, crop: int, train: bool = True
 ) -> jax.Array:
     """MSE between the noise and its prediction at uniform random diffusion steps.
-    batch: depth [B, 64, 64] (standardised), lowdim [B, L], actions [B, H, 7] in [-1, 1]. The
-    image is cropped to crop x crop: at a random place when `train`, else at the centre."""
+    batch: depth [B, 64, 64] (standardised; absent for a low-dim policy), lowdim [B, L], actions
+    [B, H, 7] in [-1, 1]. The image is cropped to crop x crop: at a random place when `train`,
+    else at the centre."""
     x0 = batch["actions"]
     k_noise, k_t, k_crop = jax.random.split(key, 3)
-    depth = crop_depth(k_crop, batch["depth"], crop, train)
+    depth = crop_depth(k_crop, batch["depth"], crop, train) if model.uses_image else None
     noise = jax.random.normal(k_noise, x0.shape, x0.dtype)
     t = jax.random.randint(k_t, (x0.shape[0],), 0, acp.shape[0])
     cond = model.condition(depth, batch["lowdim"])
@@ -147,10 +148,10 @@ def build_net(cfg: Config) -> DiffusionPolicyNet:
 
 
 def param_counts(params) -> dict[str, int]:
-    """Parameters of a DiffusionPolicyNet state by part: encoder (ResNet, keypoints, linear),
-    unet and total."""
+    """Parameters of a DiffusionPolicyNet state by part: encoder (ResNet, keypoints, linear; 0
+    for a low-dim policy), unet and total."""
     count = lambda tree: int(sum(np.prod(x.shape) for x in jax.tree.leaves(tree)))  # noqa: E731
-    enc, unet = count(params["encoder"]), count(params["unet"])
+    enc, unet = count(params["encoder"]) if "encoder" in params else 0, count(params["unet"])
     return {"encoder": enc, "unet": unet, "total": enc + unet}
 
 
@@ -183,8 +184,9 @@ def train_dp(
     norm = DPNorm.fit(ds, splits.train)
     write_json(out / "norm.json", norm.to_dict(), indent=None, sort_keys=False)
     write_json(out / "config.json", cfg.to_dict(), sort_keys=False)
-    train = jax.device_put(dp_arrays(ds, splits.train, norm))
-    val_data = jax.device_put(dp_arrays(ds, splits.val, norm))
+    image = c.obs == "image"  # a low-dim policy never sees the depth images
+    train = jax.device_put(dp_arrays(ds, splits.train, norm, image))
+    val_data = jax.device_put(dp_arrays(ds, splits.val, norm, image))
     n, T = train["actions"].shape[:2]
     n_steps = steps_per_epoch(c, n * T)
     vids = jnp.asarray(val_ids(val_data["actions"].shape[0] * T, c))

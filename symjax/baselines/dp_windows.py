@@ -43,15 +43,18 @@ def lowdim_size(n_obs: int) -> int:
 
 
 def gather_windows(data: dict, rows, ks, obs_idx, act_idx, xp=np) -> dict:
-    """The windows (rows[i], ks[i]) of the normalised arrays data = {depth [N, 64, 64],
-    actions [N, T, 7], positions [N, T, 3], goal [N, 3]} -> {depth [B, 64, 64],
-    lowdim [B, 10 n_obs + 3], actions [B, H, 7]}. rows, ks [B] int; works on numpy or jax
-    arrays (xp), so the jitted train step gathers its batch on the device."""
+    """The windows (rows[i], ks[i]) of the normalised arrays data = {depth [N, 64, 64]
+    (optional: a low-dim policy's data has none), actions [N, T, 7], positions [N, T, 3],
+    goal [N, 3]} -> {depth [B, 64, 64] (when data has it), lowdim [B, 10 n_obs + 3],
+    actions [B, H, 7]}. rows, ks [B] int; works on numpy or jax arrays (xp), so the jitted train
+    step gathers its batch on the device."""
     o, a = obs_idx[ks], act_idx[ks]  # [B, n_obs], [B, H]
     r = rows[:, None]
     pos, cmd = data["positions"][r, o], data["actions"][r, o]
-    return {
-        "depth": data["depth"][rows],
+    out = {
         "lowdim": obs_lowdim(pos, cmd, data["goal"][rows], xp),
         "actions": data["actions"][r, a],
     }
+    if "depth" in data:
+        out["depth"] = data["depth"][rows]
+    return out

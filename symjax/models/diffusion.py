@@ -145,21 +145,29 @@ class DiffusionPolicyNet(nnx.Module):
     The reference encodes each of the n_obs observation steps (image feature and low-dimensional
     state) and concatenates them; here every step of a window shares one depth image (the dataset
     holds one per interaction), so the image feature enters once and `lowdim` carries the
-    per-step positions and commands (symjax.baselines.dp_windows.obs_lowdim)."""
+    per-step positions and commands (symjax.baselines.dp_windows.obs_lowdim).
+
+    With cfg.obs == "lowdim" there is no image encoder: the condition is `lowdim` alone, as in
+    the reference's low-dimensional policy (diffusion_unet_lowdim, obs_as_global_cond)."""
 
     def __init__(self, cfg, lowdim: int, rngs: nnx.Rngs, action_dim: int = 7):
         """cfg: symjax.config.DiffusionConfig."""
-        self.encoder = ImageEncoder(
-            cfg.resnet_widths,
-            cfg.resnet_blocks,
-            cfg.stem_pool,
-            cfg.num_keypoints,
-            cfg.image_embed_dim,
-            rngs,
+        image = cfg.obs == "image"
+        self.encoder = (
+            ImageEncoder(
+                cfg.resnet_widths,
+                cfg.resnet_blocks,
+                cfg.stem_pool,
+                cfg.num_keypoints,
+                cfg.image_embed_dim,
+                rngs,
+            )
+            if image
+            else None
         )
         self.unet = ConditionalUnet1D(
             action_dim,
-            cfg.image_embed_dim + lowdim,
+            (cfg.image_embed_dim if image else 0) + lowdim,
             cfg.step_embed_dim,
             cfg.down_dims,
             cfg.kernel_size,
@@ -167,8 +175,15 @@ class DiffusionPolicyNet(nnx.Module):
             rngs,
         )
 
-    def condition(self, depth: jax.Array, lowdim: jax.Array) -> jax.Array:
-        """depth [B, h, w] (standardised, cropped), lowdim [B, L] -> [B, image_embed_dim + L]."""
+    @property
+    def uses_image(self) -> bool:
+        return self.encoder is not None
+
+    def condition(self, depth: jax.Array | None, lowdim: jax.Array) -> jax.Array:
+        """depth [B, h, w] (standardised, cropped; None without an encoder), lowdim [B, L]
+        -> [B, image_embed_dim + L] ([B, L] without an encoder)."""
+        if self.encoder is None:
+            return lowdim
         return jnp.concatenate([self.encoder(depth), lowdim], axis=-1)
 
     def __call__(self, noisy: jax.Array, step: jax.Array, cond: jax.Array) -> jax.Array:
