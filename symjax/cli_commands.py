@@ -25,7 +25,7 @@ from symjax.sim.backends import BackendError
 from symjax.sim.objects import MJCF_DIR, ObjectError, resolve_object
 from symjax.sim.scene import SceneError, build_scene
 from symjax.stages import check, compare
-from symjax.stages.baseline import METHOD
+from symjax.stages.baseline import METHODS
 from symjax.stages.paper import EFFECT_ERROR_CM
 from symjax.stages.registry import STAGES
 from symjax.stages.reproduce import reproduce as run_reproduce
@@ -86,11 +86,12 @@ def baseline(args, cfg: Config) -> None:
     objs = tuple(args.task_objects or ())
     res = STAGES["baseline"].run(_run(args, cfg, data=args.data, baseline=args.out,
                                       baseline_objects=objs))  # fmt: skip
+    method = METHODS[cfg.dp.obs]
     for obj, r in res["task1_error_cm"].items():
-        if METHOD in r:
-            s = res["task2_success_pct"][obj][METHOD]
+        if method in r:
+            s = res["task2_success_pct"][obj][method]
             print(
-                f"{obj:<12} {METHOD}: task 1 {r[METHOD]['mean']:6.2f} +- {r[METHOD]['std']:.2f} cm"
+                f"{obj:<12} {method}: task 1 {r[method]['mean']:6.2f} +- {r[method]['std']:.2f} cm"
                 f"   task 2 {s['mean']:5.1f} +- {s['std']:.1f} %"
             )
 

@@ -1,6 +1,7 @@
 """Diffusion Policy with low-dimensional observations: windows, network, sampling, config, CLI."""
 
 import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -126,3 +127,30 @@ def test_a_bad_dp_obs_is_refused_in_one_line(tmp_path):
         "symjax baseline: error: dp.obs must be one of image, lowdim, got 'pixels'"
     ]
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow  # ~60 s with its dataset on a loaded 2-core CPU
+def test_console_baseline_dp_lowdim_debug_end_to_end(tmp_path):
+    """`symjax baseline dp --dp.obs lowdim` after the image policy into the same folder: its
+    own method key and folder, the image policy's rows kept."""
+    data, out = tmp_path / "ds", tmp_path / "out"
+    r = _console("collect", "--preset", "debug", "--out", str(data), "--backend", "cpu",
+                 cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    common = ["baseline", "dp", "--preset", "debug", "--backend", "cpu", "--quiet",
+              "--data", str(data), "--out", str(out)]  # fmt: skip
+    r = _console(*common, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = _console(*common, "--dp.obs", "lowdim", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "dp_lowdim: task 1" in r.stdout
+    res = json.loads((out / "results.json").read_text())
+    assert set(res["task1_error_cm"]["cube"]) == {"diffusion_policy", "dp_lowdim"}
+    assert res["dp_lowdim"]["obs"] == "lowdim" and res["diffusion_policy"]["obs"] == "image"
+    assert res["dp_lowdim"]["training"]["parameters"]["encoder"] == 0
+    assert res["dp_lowdim"]["training"]["learning_curve"] == "dp_lowdim_learning_curve.png"
+    t1 = res["per_test"]["task1"]["cube"]["dp_lowdim"]
+    assert np.shape(t1) == (1, 2) and all(0 <= x < 200 for x in np.ravel(t1))
+    assert (out / "dp_lowdim" / "ckpt").exists() and (out / "dp" / "ckpt").exists()
+    methods = {json.loads(x)["method"] for x in (out / "tests.jsonl").read_text().splitlines()}
+    assert methods == {"diffusion_policy", "dp_lowdim"}

@@ -2,10 +2,12 @@
 data, then run Task 1 (reposition) and Task 2 (stack) on the preset's task objects and any others
 given, on the same seeded tests as `ours` (run r uses test seed r).
 
-Stage `baseline` of `symjax reproduce`, or `symjax baseline dp`. Writes out/dp/ (checkpoint,
-norm, metrics.jsonl), the learning curve out/dp_learning_curve.png and out/results.json with
-task1_error_cm / task2_success_pct entries {"<object>": {"diffusion_policy": {...}}}, merged into
-an existing results.json.
+Stage `baseline` of `symjax reproduce`, or `symjax baseline dp`. cfg.dp.obs picks the policy:
+"image" (the paper's hybrid image policy, method `diffusion_policy`, folder out/dp/) or "lowdim"
+(the reference's low-dimensional policy, method `dp_lowdim`, folder out/dp_lowdim/). Writes the
+folder (checkpoint, norm, metrics.jsonl), the learning curve out/<folder>_learning_curve.png and
+out/results.json with task1_error_cm / task2_success_pct entries {"<object>": {method: {...}}},
+merged into an existing results.json: a run of the other variant into the same out keeps its rows.
 """
 
 from __future__ import annotations
@@ -26,12 +28,14 @@ from symjax.sim.objects import resolve_object
 from symjax.stages import paper
 from symjax.stages.results import TaskTable
 
-METHOD = "diffusion_policy"
+METHOD = "diffusion_policy"  # the image policy, the paper's baseline
+METHODS = {"image": METHOD, "lowdim": "dp_lowdim"}  # method key by cfg.dp.obs
+FOLDERS = {"image": "dp", "lowdim": "dp_lowdim"}  # training folder by cfg.dp.obs
 TESTS = "tests.jsonl"  # every test's record (act.records): start, goal, final, score
 
 
 def _old_records(out: Path) -> list[dict]:
-    """The records of an earlier run into `out` (its other objects are kept)."""
+    """The records of an earlier run into `out` (its other objects and methods are kept)."""
     path = out / TESTS
     return read_jsonl(path) if path.exists() else []
 
@@ -49,19 +53,21 @@ def main(
     out = Path(out)
     todo = list(dict.fromkeys(list(cfg.plan.task_objects) + list(objects or [])))
     names = {o: resolve_object(o).name for o in todo}  # unknown objects fail before training
+    c = cfg.dp
+    method, folder = METHODS[c.obs], out / FOLDERS[c.obs]
     t0 = time.perf_counter()
     ds = load_dataset(data)
-    check(out / "dp", fingerprint(cfg, ("dp",), ds.manifest))
-    policy = train_dp(cfg, ds, out / "dp", progress)
+    check(folder, fingerprint(cfg, ("dp",), ds.manifest))
+    policy = train_dp(cfg, ds, folder, progress)
     t_train = time.perf_counter() - t0
     curve = None
     try:
-        png = out / "dp_learning_curve.png"  # beside results.json, which names it
-        curve = plot_learning_curve(out / "dp" / "metrics.jsonl", png, f"preset {cfg.preset}").name
+        png = out / f"{folder.name}_learning_curve.png"  # beside results.json, which names it
+        title = f"preset {cfg.preset}, {c.obs} observations"
+        curve = plot_learning_curve(folder / "metrics.jsonl", png, title).name
     except ImportError as exc:  # matplotlib missing (e.g. a bare GPU box): numbers still count
         print(f"learning curve skipped: {exc}")
-    last = read_metrics(out / "dp" / "metrics.jsonl")[-1]
-    c = cfg.dp
+    last = read_metrics(folder / "metrics.jsonl")[-1]
     training = {
         "epochs": c.epochs,
         "steps": last["step"],
@@ -72,14 +78,15 @@ def main(
     }
     previous = read_json(out / "results.json", {})  # a run of other objects is kept
     table, detail, done = TaskTable.from_json(previous), {}, []
-    records = [r for r in _old_records(out) if r["object"] not in names.values()]
+    redone = {(name, method) for name in names.values()}  # other methods' records are kept
+    records = [r for r in _old_records(out) if (r["object"], r.get("method", METHOD)) not in redone]
     timing = {"train": t_train}
     res: dict = {}
     for obj in todo:
         t_obj = time.perf_counter()
         errs, succs = [], []
         n = cfg.plan.tests_per_object
-        with tests_progress(progress, cfg.plan.runs * 2 * n, f"dp tests {names[obj]}"):
+        with tests_progress(progress, cfg.plan.runs * 2 * n, f"{method} tests {names[obj]}"):
             for run in range(cfg.plan.runs):
                 r1, r2 = (
                     run_dp_task(cfg, task, obj, policy, n, seed=run, backend=backend)
@@ -88,7 +95,7 @@ def main(
                 errs.append(r1["errors_cm"])
                 succs.append(r2["success"])
                 for r in (r1, r2):
-                    records += with_method(episode_records(r, run), METHOD)
+                    records += with_method(episode_records(r, run), method)
                 if run == 0:
                     detail[names[obj]] = {
                         "task1_errors_cm": r1["errors_cm"].round(2).tolist(),
@@ -97,12 +104,14 @@ def main(
                         "task2_executions": r2["executions"].tolist(),
                     }
         # [runs][tests], for the intervals and the paired tests against ours
-        table.add(names[obj], METHOD, {"task1_errors_cm": errs, "task2_success": succs})
+        table.add(names[obj], method, {"task1_errors_cm": errs, "task2_success": succs})
         done.append(names[obj])
         timing[names[obj]] = time.perf_counter() - t_obj
         # written after every object: a run cut short keeps the objects it finished
         res = previous | {"schema_version": 1, "preset": cfg.preset} | table.to_json()
-        res["diffusion_policy"] = {
+        res[method] = {
+            "obs": c.obs,
+            # the paper's numbers are of the image policy
             "paper": {
                 "task1_error_cm": paper.TASK1_CM[METHOD],
                 "task2_success_pct": paper.TASK2_PCT[METHOD],

@@ -28,13 +28,14 @@ CHART = "planning_tables.png"  # Tables II and III as bars, in out/figures/
 CURVES = "learning_curves.png"
 
 
-def _task_pvalues(per_test: dict) -> dict:
-    """Ours vs Diffusion Policy on matched tests: paired t (Task 1), McNemar (Task 2)."""
+def _task_pvalues(per_test: dict, other: str = "diffusion_policy") -> dict:
+    """Ours vs `other` (the image Diffusion Policy unless named) on matched tests: paired t
+    (Task 1), McNemar (Task 2)."""
     out = {"task1": {}, "task2": {}}
     for task, test in (("task1", paired_t_pvalue), ("task2", mcnemar_pvalue)):
         for obj, m in per_test[task].items():
-            if "ours" in m and "diffusion_policy" in m:
-                a, b = np.ravel(m["ours"]), np.ravel(m["diffusion_policy"])
+            if "ours" in m and other in m:
+                a, b = np.ravel(m["ours"]), np.ravel(m[other])
                 if a.shape == b.shape:
                     out[task][obj] = test(a, b)
     return {k: v for k, v in out.items() if v}
@@ -104,6 +105,9 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     pv = _task_pvalues(merged.per_test)
     if pv:
         res["task_pvalues"] = pv
+    pv_lowdim = _task_pvalues(merged.per_test, "dp_lowdim")  # the low-dim Diffusion Policy
+    if pv_lowdim:
+        res["dp_lowdim_pvalues"] = pv_lowdim
     if oracle:
         ceiling = TaskTable.from_json(oracle).annotated()
         res["oracle_ceiling"] = {

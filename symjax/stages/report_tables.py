@@ -10,7 +10,8 @@ METHODS = (
     ("visual", "ours, visual symbol"),
     ("ik", "ours, IK execution (ceiling)"),
     ("oracle", "recorded-mean oracle (ceiling)"),
-    ("diffusion_policy", "Diffusion Policy"),
+    ("diffusion_policy", "Diffusion Policy (image)"),
+    ("dp_lowdim", "Diffusion Policy (low-dim)"),
     ("do_nothing", "do nothing"),
 )
 PAPER_METHOD = {"ours": "ours", "diffusion_policy": "diffusion_policy"}
@@ -140,6 +141,8 @@ def planning_table(title: str, res: dict, objs: list[str]) -> list[str]:
             paper1 = paper.TASK1_CM.get(PAPER_METHOD.get(m), {}).get(o)
             paper2 = paper.TASK2_PCT.get(PAPER_METHOD.get(m), {}).get(o)
             pvals = {"diffusion_policy": pv, "visual": vv}.get(m, {})
+            if m == "dp_lowdim":  # the low-dim policy's p against ours (report.py)
+                pvals = res.get("dp_lowdim_pvalues", {})
             L.append(
                 f"| {o if first else ''} | {label} | {cell(d1, 2, n)} | "
                 f"{'—' if paper1 is None else f'{paper1:.2f}'} | "

@@ -20,7 +20,7 @@ from symjax.stages.stats import error_interval, success_interval, summary
 # (per-test key, table key, the largest valid value): Task 1 error in cm, Task 2 success in %
 TASKS = (("task1", "task1_error_cm", 500.0), ("task2", "task2_success_pct", 100.0))
 TABLE_KEYS = tuple(key for _, key, _ in TASKS)
-METHODS = ("ours", "diffusion_policy", "visual")  # the methods of Tables II and III
+METHODS = ("ours", "diffusion_policy", "visual", "dp_lowdim")  # the methods of Tables II and III
 ORACLE_METHODS = ("ik", "oracle")  # the planning ceiling's rows (stages/oracle.py)
 
 
