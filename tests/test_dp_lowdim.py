@@ -154,3 +154,29 @@ def test_console_baseline_dp_lowdim_debug_end_to_end(tmp_path):
     assert (out / "dp_lowdim" / "ckpt").exists() and (out / "dp" / "ckpt").exists()
     methods = {json.loads(x)["method"] for x in (out / "tests.jsonl").read_text().splitlines()}
     assert methods == {"diffusion_policy", "dp_lowdim"}
+
+
+def test_report_rows_name_both_policies_and_the_low_dim_p_values():
+    from symjax.stages.report import _task_pvalues
+    from symjax.stages.report_tables import planning_table
+
+    per_test = {
+        "task1": {"cube": {"ours": [[1.0, 2.0, 3.0]], "dp_lowdim": [[20.0, 25.0, 31.0]]}},
+        "task2": {"cube": {"ours": [[True, True, False]], "dp_lowdim": [[False] * 3]}},
+    }
+    assert _task_pvalues(per_test) == {}  # no image-policy rows
+    pv = _task_pvalues(per_test, "dp_lowdim")
+    assert set(pv) == {"task1", "task2"} and 0 < pv["task1"]["cube"] < 0.05
+
+    def row(mean):
+        return {"mean": mean, "std": 0.0, "runs": [mean]}
+
+    res = {
+        "task1_error_cm": {"cube": {"diffusion_policy": row(31.0), "dp_lowdim": row(25.3)}},
+        "task2_success_pct": {"cube": {"diffusion_policy": row(0.0), "dp_lowdim": row(0.0)}},
+        "dp_lowdim_pvalues": {"task1": {"cube": 0.0123}},
+    }
+    md = "\n".join(planning_table("Table II", res, ["cube"]))
+    assert "| cube | Diffusion Policy (image) | 31.00 (1 run) | 5.09 |" in md
+    # the paper's numbers are the image policy's; the p is the low-dim policy's own
+    assert "|  | Diffusion Policy (low-dim) | 25.30 (1 run) | — | 0.0123 |" in md

@@ -119,7 +119,7 @@ def test_report_prints_intervals_do_nothing_and_empty_plans_never_a_zero_std():
     assert "Mean over n = 4 tests" in md
     lo, hi = res["task1_error_cm"]["cube"]["ours"]["ci95"]
     assert f"| cube | ours | 5.00 [{lo:.2f}, {hi:.2f}] | 4.49 |" in md
-    assert "| Diffusion Policy |" in md and "| 5.09 |" in md  # beside the paper's DP
+    assert "| Diffusion Policy (image) |" in md and "| 5.09 |" in md  # beside the paper's DP
     assert md.count("| do nothing | 30.75 [") == 2  # Table II and Table III
     assert "| ours, visual symbol |" in md
     assert "planned nothing in 4/4 tests of each task" in md
