@@ -13,8 +13,9 @@ from symjax.stages import paper
 BARS = (
     ("ours", "ours", "tab:blue", ""),
     ("paper_ours", "paper: ours", "lightsteelblue", "//"),
-    ("diffusion_policy", "Diffusion Policy", "tab:orange", ""),
+    ("diffusion_policy", "Diffusion Policy (image)", "tab:orange", ""),
     ("paper_diffusion_policy", "paper: Diffusion Policy", "navajowhite", "//"),
+    ("dp_lowdim", "Diffusion Policy (low-dim)", "tab:brown", ""),
     ("ik", "ours, IK execution (ceiling)", "tab:green", ""),
     ("oracle", "recorded-mean oracle (ceiling)", "tab:purple", ""),
     ("do_nothing", "do nothing", "tab:gray", ""),
