@@ -332,6 +332,14 @@ def from_dict(d: dict[str, Any]) -> Config:
     return build(Config, d)
 
 
+def with_defaults(sections: dict[str, Any]) -> dict[str, Any]:
+    """Config sections as an older run recorded them ({"dp": {...}, ...}, Config.to_dict's), with
+    the fields added since at their defaults (a new field's default keeps the old behaviour), so
+    that they compare equal to the same settings recorded now."""
+    full = from_dict(sections).to_dict()
+    return {k: full[k] if isinstance(v, dict) and k in full else v for k, v in sections.items()}
+
+
 def differences(old: dict, new: dict, prefix: str = "") -> list[str]:
     """Dotted paths of the fields where two config dicts (`Config.to_dict`) differ, sorted."""
     out = []

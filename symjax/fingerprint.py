@@ -7,7 +7,7 @@ import hashlib
 import json
 from pathlib import Path
 
-from symjax.config import Config, differences
+from symjax.config import Config, differences, with_defaults
 from symjax.io import write_json
 
 NAME = "fingerprint.json"
@@ -45,9 +45,10 @@ def check(out: str | Path, fp: dict, write: bool = True) -> None:
             old = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise FingerprintError(f"{path}: unreadable ({exc}); remove the run folder") from None
-        diff = [f for f in differences(old.get("config", {}), fp["config"]) if f not in _FREE]
+        conf = with_defaults(old.get("config", {}))  # fields added since: at their defaults
+        diff = [f for f in differences(conf, fp["config"]) if f not in _FREE]
         if diff:
-            there, now = field_at(old["config"], diff[0]), field_at(fp["config"], diff[0])
+            there, now = field_at(conf, diff[0]), field_at(fp["config"], diff[0])
             raise FingerprintError(
                 f"{out} holds a run made with another config: {diff[0]} differs "
                 f"({there!r} there, {now!r} now); "

@@ -180,3 +180,24 @@ def test_report_rows_name_both_policies_and_the_low_dim_p_values():
     assert "| cube | Diffusion Policy (image) | 31.00 (1 run) | 5.09 |" in md
     # the paper's numbers are the image policy's; the p is the low-dim policy's own
     assert "|  | Diffusion Policy (low-dim) | 25.30 (1 run) | — | 0.0123 |" in md
+
+
+def test_a_run_recorded_before_dp_obs_existed_is_the_image_policy(debug_cfg, tmp_path):
+    from symjax.baselines.dp_train import _check_resumable
+    from symjax.fingerprint import FingerprintError, check, fingerprint
+    from symjax.train.shell import TrainingError
+
+    fp = fingerprint(debug_cfg, ("dp",), {})
+    del fp["config"]["dp"]["obs"]  # as written before the field was added
+    (tmp_path / "fingerprint.json").write_text(json.dumps(fp))
+    old = debug_cfg.to_dict()
+    del old["dp"]["obs"]
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    (tmp_path / "ckpt").mkdir()
+    check(tmp_path, fingerprint(debug_cfg, ("dp",), {}), write=False)
+    _check_resumable(tmp_path, debug_cfg)
+    low = dataclasses.replace(debug_cfg, dp=dataclasses.replace(debug_cfg.dp, obs="lowdim"))
+    with pytest.raises(FingerprintError, match="dp.obs differs \\('image' there, 'lowdim' now\\)"):
+        check(tmp_path, fingerprint(low, ("dp",), {}), write=False)
+    with pytest.raises(TrainingError, match="another dp config"):
+        _check_resumable(tmp_path, low)

@@ -23,7 +23,7 @@ from flax import nnx
 from symjax.baselines.dp_policy import DPNorm, Policy, check_dataset, dp_arrays
 from symjax.baselines.dp_schedule import add_noise, alphas_cumprod, ema_decay, ema_update
 from symjax.baselines.dp_windows import gather_windows, lowdim_size, window_indices
-from symjax.config import Config, DiffusionConfig
+from symjax.config import Config, DiffusionConfig, with_defaults
 from symjax.data.dataset import Dataset
 from symjax.io import write_json
 from symjax.models.crop import crop_depth
@@ -159,7 +159,7 @@ def _check_resumable(out: Path, cfg: Config) -> None:
     f = out / "config.json"
     if f.exists() and (out / "ckpt").exists():
         old = json.loads(f.read_text()).get("dp")
-        if old is not None and old != cfg.to_dict()["dp"]:
+        if old is not None and with_defaults({"dp": old})["dp"] != cfg.to_dict()["dp"]:
             raise TrainingError(
                 f"{out}: holds a diffusion policy trained with another dp config; "
                 "use a new --out or delete it"
