@@ -8,6 +8,7 @@ from typing import Any
 
 SEEN_OBJECTS = ("ball", "cube", "block_x", "block_y", "block_z")
 NOVEL_OBJECTS = ("torus", "t_block", "cylinder", "u_block", "wide_block")
+DP_OBS = ("image", "lowdim")  # the Diffusion Policy's observation variants
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,6 +157,9 @@ class DiffusionConfig:
     softmax, To = 2, H = 16, 8 actions executed, DDPM x 100) except the schedule length, the
     crop (of a 64 px depth image), the stem pool and the U-Net widths (the paper preset's)."""
 
+    # image: the hybrid policy (depth image + low-dim state); lowdim: the reference's low-dim
+    # policy (object positions, joint commands and goal alone; no image encoder)
+    obs: str = "image"
     # receding horizon: observe n_obs_steps control points, predict horizon, execute n_action_steps
     n_obs_steps: int = 2
     horizon: int = 16
@@ -355,6 +359,14 @@ def from_dict(d: dict[str, Any]) -> Config:
         return cls(**kwargs)
 
     return build(Config, d)
+
+
+def with_defaults(sections: dict[str, Any]) -> dict[str, Any]:
+    """Config sections as an older run recorded them ({"dp": {...}, ...}, Config.to_dict's), with
+    the fields added since at their defaults (a new field's default keeps the old behaviour), so
+    that they compare equal to the same settings recorded now."""
+    full = from_dict(sections).to_dict()
+    return {k: full[k] if isinstance(v, dict) and k in full else v for k, v in sections.items()}
 
 
 def differences(old: dict, new: dict, prefix: str = "") -> list[str]:
