@@ -77,8 +77,6 @@ def check_values(cfg: Config) -> None:
                     ("dp.steps_per_epoch", d.steps_per_epoch)):  # fmt: skip
         if not (np.isfinite(v) and v >= 0):
             raise ConfigError(f"{name} must be >= 0, got {v}")
-    if d.obs not in DP_OBS:
-        raise ConfigError(f"dp.obs must be one of {', '.join(DP_OBS)}, got {d.obs!r}")
     if d.inference_steps > d.train_steps:
         raise ConfigError(
             f"dp.inference_steps ({d.inference_steps}) must not exceed dp.train_steps "
@@ -104,6 +102,7 @@ def check_values(cfg: Config) -> None:
     for name, v, allowed in (
         ("plan.fewshot_rule", p.fewshot_rule, ("nll", "mse")),
         ("dp.sampler", d.sampler, ("ddpm", "ddim")),
+        ("dp.obs", d.obs, DP_OBS),
         ("train.epoch_mode", t.epoch_mode, ("scan", "loop", "auto")),
     ):
         if v not in allowed:
