@@ -68,7 +68,8 @@ def test_oracle_stage_batching_equals_scene_batching_record_by_record(small_run,
     for mode in ("scene", "stage"):
         res[mode] = main(cfg, ds, agent, tmp_path / mode, "cpu", progress=False, batching=mode)
     old, new = read_jsonl(tmp_path / "scene" / TESTS), read_jsonl(tmp_path / "stage" / TESTS)
-    assert len(old) == 2 * 2 * 2 * 3  # objects x rows x tasks x tests
+    oracles = [r for r in old if r["method"] in ("ik", "oracle")]  # beside the simulator's
+    assert len(oracles) == 2 * 2 * 2 * 3  # objects x rows x tasks x tests
     assert new == old
     assert res["stage"]["task1_error_cm"] == res["scene"]["task1_error_cm"]
     assert any(r["steps"] for r in new)  # something was executed

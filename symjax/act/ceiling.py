@@ -120,12 +120,12 @@ def _trajectories_padded(cfg: Config, p0, half, prim, direction, lift) -> np.nda
     fn, n = _trajectories(cfg.sim), len(prim)
     pad = -n % ROWS
     fill = lambda x: np.concatenate([x, np.repeat(x[:1], pad, axis=0)])  # noqa: E731
-    args = [fill(np.asarray(p0, np.float32)), fill(prim)]
+    rows_half = np.broadcast_to(np.asarray(half, np.float32), (n, 3))  # one per row, as IK takes
+    args = [fill(np.asarray(p0, np.float32)), fill(rows_half), fill(prim)]
     args += [fill(x.astype(np.float32)) for x in (direction, lift)]
     out = []
     for lo in range(0, n + pad, ROWS):
-        p, pr, d, h = (jnp.asarray(a[lo : lo + ROWS]) for a in args)
-        out.append(np.asarray(fn(p, jnp.asarray(half, jnp.float32), pr, d, h), np.float32))
+        out.append(np.asarray(fn(*(jnp.asarray(a[lo : lo + ROWS]) for a in args)), np.float32))
     return np.concatenate(out)[:n]
 
 
