@@ -272,7 +272,7 @@ def _quick() -> Config:
             lr=1e-3,
             batch_size=32,
             test_size=200,
-            seeds=(0, 1, 2),  # the agent is the seed of lowest validation loss
+            seeds=(0,),
             checkpoint_every=50,
             usage_weight=0.3,
         ),
