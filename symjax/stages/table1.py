@@ -7,7 +7,6 @@ Paper: ours 1.70 +- 0.036, single-stage 1.77 +- 0.041, fully-connected 1.82 +- 0
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -135,29 +134,3 @@ def main(
     write_json(out / "results.json", res)
     return res
 
-
-def merge(parts: list[TableOne]) -> TableOne:
-    """One Table I from results of runs that trained different variants on the same data, split
-    and seeds (e.g. one GPU call per variant): the per-seed errors are re-summarised and the
-    paired t-tests recomputed from them."""
-    first = parts[0]
-    for p in parts[1:]:
-        if (p.seeds, p.test_rows, p.preset) != (first.seeds, first.test_rows, first.preset):
-            raise ValueError("Table I parts differ in seeds, test rows or preset: not mergeable")
-    errors, sym, per_seed, figures = {}, {}, {}, []
-    for p in parts:
-        for v, d in p.effect_error_cm.items():
-            errors[v] = np.asarray(d["runs"])
-        sym.update(p.symbols)
-        per_seed.update(p.per_seed or {})
-        figures += [f for f in p.figures if f not in figures]
-    table, pvalues = summarise(errors)
-    return dataclasses.replace(
-        first,
-        effect_error_cm=table,
-        effect_mae_cm=summarise({v: e / 3 for v, e in errors.items()})[0],
-        effect_error_pvalues=pvalues,
-        symbols=sym,
-        per_seed=per_seed,
-        figures=figures,
-    )
