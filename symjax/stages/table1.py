@@ -133,4 +133,3 @@ def main(
     ).to_dict()
     write_json(out / "results.json", res)
     return res
-
