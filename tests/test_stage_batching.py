@@ -60,6 +60,9 @@ def small_run(debug_run):
     return dataclasses.replace(cfg, plan=plan), root, ds, agent
 
 
+# slow (40 s: both paths of the oracle stage, simulator rows included); the default run keeps the
+# IkController rows test above and test_exec_batch's stage-vs-scene equality of the tasks stage
+@pytest.mark.slow
 def test_oracle_stage_batching_equals_scene_batching_record_by_record(small_run, tmp_path):
     from symjax.stages.oracle import TESTS, main
 
@@ -76,6 +79,8 @@ def test_oracle_stage_batching_equals_scene_batching_record_by_record(small_run,
     assert len({r["target_height"] for r in new if r["task"] == 2}) > 1  # several scenes
 
 
+# slow (10 s); the default run keeps tests/test_fewshot.py's Table III end to end (the batched path)
+@pytest.mark.slow
 def test_fewshot_stage_batching_equals_scene_batching_record_by_record(small_run, tmp_path):
     from symjax.stages.table3 import TESTS, main
 
