@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 
 def _fsync_dir(path: Path) -> None:
     try:  # makes the rename durable; some platforms cannot open directories
@@ -54,6 +56,14 @@ def write_json(
     text = json.dumps(obj, indent=indent, sort_keys=sort_keys, default=default)
     data = (text + ("\n" if newline else "")).encode()
     return atomic_write(path, lambda f: f.write(data))
+
+
+def write_npz(path: str | Path, compressed: bool = False, **arrays) -> Path:
+    """arrays as one .npz (no pickle) at path, atomically; the folder is made when missing."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save = np.savez_compressed if compressed else np.savez
+    return atomic_write(path, lambda f: save(f, **arrays))
 
 
 def write_jsonl(path: str | Path, rows: list) -> Path:

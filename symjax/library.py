@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from symjax.io import write_npz
 from symjax.models.bottleneck import int_to_bits
 from symjax.models.effect_net import EffectNet
 from symjax.train.inference import Trained
@@ -75,15 +75,10 @@ class EffectLibrary:
 
     def save(self, path: str | Path) -> Path:
         """Atomic .npz (no pickle) with a JSON header."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
         meta = json.dumps({"format_version": FORMAT_VERSION, "threshold": self.threshold})
-        np.savez_compressed(
-            tmp, E=self.E.astype(np.float32), support=self.support, meta=np.array(meta)
+        return write_npz(
+            path, True, E=self.E.astype(np.float32), support=self.support, meta=np.array(meta)
         )
-        os.replace(tmp, path)
-        return path
 
     @classmethod
     def load(cls, path: str | Path) -> EffectLibrary:

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
+
+from symjax.io import write_npz
 
 FORMAT_VERSION = 1
 # a cell's own residual variance is shrunk toward its action symbol's (itself shrunk toward the
@@ -51,14 +52,9 @@ def residual_spread(
 
 def save_spread(path: str | Path, var: np.ndarray) -> Path:
     """Atomic .npz (no pickle) of var [O, A, C] with a JSON header."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
     meta = json.dumps({"format_version": FORMAT_VERSION, "prior_rows": PRIOR_ROWS,
                        "var_floor": VAR_FLOOR})  # fmt: skip
-    np.savez_compressed(tmp, var=np.asarray(var, np.float32), meta=np.array(meta))
-    os.replace(tmp, path)
-    return path
+    return write_npz(path, True, var=np.asarray(var, np.float32), meta=np.array(meta))
 
 
 def load_spread(path: str | Path, shape: tuple[int, int] | None = None) -> np.ndarray | None:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
+
+from symjax.io import write_npz
 
 
 class CheckpointError(ValueError):
@@ -105,12 +106,7 @@ def _conform(template, saved, where: str):
 
 def save_arrays(path: str | Path, tree) -> Path:
     """A tree of arrays as one .npz (no pickle), each leaf under its path ('a/0/b'); atomic."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **{k: np.asarray(v) for k, v in _by_path(tree).items()})
-    os.replace(tmp, path)
-    return path
+    return write_npz(path, **{k: np.asarray(v) for k, v in _by_path(tree).items()})
 
 
 def load_arrays(path: str | Path, template):
