@@ -277,7 +277,7 @@ def _quick() -> Config:
             usage_weight=0.3,
         ),
         cnmp=CnmpConfig(epochs=600, checkpoint_every=200),
-        plan=PlanConfig(tests_per_object=20, runs=1, max_expansions=1000),
+        plan=PlanConfig(tests_per_object=100, runs=1, max_expansions=1000),
         # 0.85M parameters, ~70 ms per step at batch 32 on a 2-core CPU: the U-Net's width buys
         # more per step than the image encoder's (a (16, 32, 64) U-Net behind a 4-stage trunk,
         # same step time: validation loss 0.29 against 0.07 after 1000 steps)
