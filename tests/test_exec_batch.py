@@ -81,3 +81,6 @@ def test_cli_bench_eval(small_agent, tmp_path):
     assert res["identical"] and res["tests_compared"] > 0
     for mode in ("scene", "stage"):
         assert all(p["episodes_per_s"] > 0 for p in res[mode]["passes"])
+        for p in res[mode]["passes"]:  # the physics is timed inside the pass and counted
+            assert 0 < p["physics_s"] < p["s"] and p["physics_steps"] > 0
+    assert "physics alone" in res["markdown"]

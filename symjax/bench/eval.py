@@ -23,13 +23,16 @@ MODES = ("scene", "stage")  # run_tasks.BATCHING: the old path first
 def _pass(cfg, agent, backend: str, batching: str) -> dict:
     """One pass of the tasks stage's work after the load: object symbols, then every test."""
     from symjax.act.run_tasks import object_symbol, run_stage
+    from symjax.sim.engine_base import physics_totals
 
+    phys0, steps0 = physics_totals()
     t0 = time.perf_counter()
     objs = cfg.plan.task_objects
     agents = [(o, object_symbol(agent.trained, o, cfg), agent.library, agent.controller)
               for o in objs]  # fmt: skip
     res = run_stage(cfg, agents, backend, batching=batching)
     seconds = time.perf_counter() - t0
+    phys, steps = (b - a for a, b in zip((phys0, steps0), physics_totals(), strict=True))
     n = sum(len(eps) for r in res for eps in r["episodes"].values()) * cfg.plan.runs
     per_test = {
         o: {"task1": r["task1_errors_cm"].tolist(), "task2": r["task2_success"].tolist()}
@@ -37,7 +40,7 @@ def _pass(cfg, agent, backend: str, batching: str) -> dict:
     }
     plan_s = sum(sum(r["plan_ms"]) for r in res) / 1000
     return {"s": seconds, "episodes": n, "episodes_per_s": n / seconds, "planner_s": plan_s,
-            "per_test": per_test}  # fmt: skip
+            "physics_s": phys, "physics_steps": steps, "per_test": per_test}  # fmt: skip
 
 
 def measure(agent_dir: str | Path, batching: str, backend: str = "cpu", passes: int = 2,
@@ -90,17 +93,19 @@ def bench_eval(agent_dir: str | Path, backend: str = "cpu", passes: int = 2,
 
 
 def to_markdown(res: dict) -> str:
+    best = min((p for m in MODES for p in res[m]["passes"]), key=lambda p: p["s"])
     lines = [
         f"### evaluation (`tasks` stage, `{res['preset']}` tests, {res['backend']} physics)",
         "",
-        "| batching | pass | episodes | s | episodes/s | planner s |",
-        "| --- | --- | ---: | ---: | ---: | ---: |",
+        "| batching | pass | episodes | s | episodes/s | planner s | physics s | physics steps/s |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for mode in MODES:
         for k, p in enumerate(res[mode]["passes"]):
             lines.append(
                 f"| {mode} | {'cold' if k == 0 else 'warm'} | {p['episodes']} | {p['s']:.1f} | "
-                f"{p['episodes_per_s']:.2f} | {p['planner_s']:.1f} |"
+                f"{p['episodes_per_s']:.2f} | {p['planner_s']:.1f} | {p['physics_s']:.1f} | "
+                f"{p['physics_steps'] / p['physics_s']:,.0f} |"
             )
     lines += [
         "",
@@ -108,6 +113,10 @@ def to_markdown(res: dict) -> str:
         f"{'identical' if res['identical'] else 'DIFFERENT'} results on all "
         f"{res['tests_compared']} tests. 1-min load average at the start: "
         f"{res['load_avg_1m']:.1f}.",
+        "",
+        f"The physics alone takes {best['physics_s']:.1f} s of the fastest pass's "
+        f"{best['s']:.1f} s: at most {best['s'] / best['physics_s']:.1f}x more episodes per "
+        "second without fewer or cheaper physics steps.",
     ]
     return "\n".join(lines)
 

@@ -10,6 +10,20 @@ import numpy as np
 
 from symjax.sim.scene import Scene
 
+# seconds in the engines' run() and physics steps they stepped, over the process (benchmarks)
+_TOTALS = [0.0, 0]
+
+
+def count_physics(seconds: float, steps: int) -> None:
+    """Adds one run to the process's physics totals."""
+    _TOTALS[0] += seconds
+    _TOTALS[1] += steps
+
+
+def physics_totals() -> tuple[float, int]:
+    """(seconds every engine spent in run(), physics steps they stepped) in this process."""
+    return _TOTALS[0], _TOTALS[1]
+
 
 class BackendError(RuntimeError):
     """A backend that cannot run here (no GPU for mjx, bad shapes); the message says why."""

@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Sequence
 
 import mujoco
 import mujoco.rollout
 import numpy as np
 
-from symjax.sim.engine_base import Rollout, _as_scenes, _check, _concat, _gather, expand_ctrl
+from symjax.sim.engine_base import (
+    Rollout,
+    _as_scenes,
+    _check,
+    _concat,
+    _gather,
+    count_physics,
+    expand_ctrl,
+)
 from symjax.sim.scene import Scene
 
 
@@ -73,11 +82,14 @@ class CpuEngine:
         which = _check(self.scenes, qpos, ctrl, which, qvel, prev_ctrl, warmstart)
         f64 = lambda x: None if x is None else np.asarray(x, np.float64)  # noqa: E731
         qvel, prev, warm = f64(qvel), f64(prev_ctrl), f64(warmstart)
-        return _gather(
+        t0 = time.perf_counter()
+        out = _gather(
             self.groups,
             which,
             lambda g, rows: self._run_group(g, rows, qpos, ctrl, which, qvel, prev, warm),
         )
+        count_physics(time.perf_counter() - t0, ctrl.shape[0] * ctrl.shape[1] * self.n_sub)
+        return out
 
     def _run_group(self, g, rows, qpos, ctrl, which, qvel=None, prev=None, warm=None) -> Rollout:
         m0 = self.scenes[self.groups[g][0]].m

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 import numpy as np
 
-from symjax.sim.engine_base import BackendError, Rollout, _as_scenes, _check, _gather, expand_ctrl
+from symjax.sim.engine_base import (
+    BackendError,
+    Rollout,
+    _as_scenes,
+    _check,
+    _gather,
+    count_physics,
+    expand_ctrl,
+)
 from symjax.sim.scene import Scene
 
 
@@ -228,7 +237,10 @@ class MjxEngine:
                 _check_overflow(out.pop())
             return Rollout(*out)
 
-        return _gather(self.groups, which, run_group, fetch)
+        t0 = time.perf_counter()
+        out = _gather(self.groups, which, run_group, fetch)
+        count_physics(time.perf_counter() - t0, ctrl.shape[0] * ctrl.shape[1] * self.n_sub)
+        return out
 
     def close(self) -> None:
         pass
