@@ -236,3 +236,55 @@ def test_a_symbol_no_seen_object_carries_is_named_so():
     assert _symbol(f, "visual") == "4 (cube)"
     del f["visual_symbol_carriers"]  # results made before carriers were recorded
     assert _symbol(f, "visual") == "4 (cube)"
+
+
+def _t2(final, stacked=False, steps=((0.6, 0.0, 0.2),), plans=True, h=0.06, rest=0.03):
+    """A Task 2 record with the target at (0.6, 0) of height h, the object resting at `rest`."""
+    from symjax.act.tasks import DROP_RANGE
+
+    goal = [0.6, 0.0, h + rest + sum(DROP_RANGE) / 2]
+    return {"method": "ours", "object": "cube", "task": 2, "stacked": stacked, "final": final,
+            "target_xy": [0.6, 0.0], "target_height": h, "goal": goal,
+            "plans": [{}] if plans else [],
+            "steps": [{"predicted": list(p), "reached": final} for p in steps]}  # fmt: skip
+
+
+def test_task2_outcomes_class_every_way_an_object_can_end():
+    from symjax.stages.outcomes import OUTCOMES, outcome, task2_outcomes
+
+    cases = {
+        "stacked": _t2([0.6, 0.0, 0.09], stacked=True),
+        "over the target, off its top": _t2([0.61, 0.01, 0.15]),  # still held above it
+        "beside the target": _t2([0.68, 0.0, 0.03]),  # 4 cm past the footprint's edge
+        "on the table, away": _t2([0.75, 0.0, 0.03]),
+        "off the table": _t2([0.2, 0.0, -0.7]),
+        "elsewhere": _t2([0.66, 0.0, 0.05]),  # leaning on the target's side
+        "nothing executed": _t2([0.5, 0.0, 0.03], steps=()),
+    }
+    assert set(cases) == set(OUTCOMES)
+    assert {c: outcome(r) for c, r in cases.items()} == {c: c for c in cases}
+    # a policy that does not plan has no steps, and is classed by where its object ended
+    assert outcome(_t2([0.75, 0.0, 0.03], steps=(), plans=False)) == "on the table, away"
+    recs = list(cases.values()) + [_t2([0.6, 0.0, 0.09], stacked=True) | {"object": "ball"}]
+    out = task2_outcomes(recs + [{"task": 1, "method": "ours", "object": "cube"}])
+    cube = out["ours"]["cube"]
+    assert cube["n"] == 7 and sum(cube["outcomes"].values()) == 7
+    assert out["ours"]["ball"]["outcomes"] == {"stacked": 1}
+    # horizontal misses of the six tests that executed: 0 (stacked at its prediction), 1.41,
+    # 8, 15, 40 and 6 cm: the median is 7
+    assert cube["last_step_miss_cm"] == pytest.approx(7.0)
+
+
+def test_checker_names_outcome_counts_that_do_not_add_up():
+    from symjax.stages.check import outcome_problems
+
+    good = {"ours": {"cube": {"n": 3, "outcomes": {"stacked": 1, "beside the target": 2},
+                              "last_step_miss_cm": 2.5}}}  # fmt: skip
+    assert outcome_problems(good) == []
+    bad = json.loads(json.dumps(good))
+    bad["ours"]["cube"]["n"] = 4
+    assert "do not sum to n = 4" in outcome_problems(bad)[0]
+    bad["ours"]["cube"] |= {"n": 3, "last_step_miss_cm": True}
+    assert outcome_problems(bad) == ["task2_outcomes.ours.cube.last_step_miss_cm = True"]
+    assert "not {n, outcomes" in outcome_problems({"ours": {"cube": [1]}})[0]
+    assert outcome_problems([1]) != []

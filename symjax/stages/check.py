@@ -49,11 +49,33 @@ def problems(res: dict, full: bool = True) -> list[str]:
             "nearest_seen_by_visual",
         )
         out += [f"fewshot.{obj}: missing {k}" for k in keys if k not in f]
+    out += outcome_problems(res.get("task2_outcomes", {}))
     p = res.get("planner", {})
     if p and not 0 < p.get("median_ms", -1) <= p.get("p95_ms", -1):
         out.append(f"planner: median/p95 inconsistent {p}")
     t = res.get("timing_s", {})
     out += [f"timing_s.{k} = {v}" for k, v in t.items() if not (math.isfinite(v) and v >= 0)]
+    return out
+
+
+def outcome_problems(section) -> list[str]:
+    """Task 2 outcome counts (stages/outcomes.py) that are not the known classes summing to n."""
+    from symjax.stages.outcomes import OUTCOMES  # numpy only
+
+    out = []
+    for m, objs in section.items() if isinstance(section, dict) else [("", section)]:
+        for o, d in objs.items() if isinstance(objs, dict) else [("", objs)]:
+            where = f"task2_outcomes.{m}.{o}"
+            if not isinstance(d, dict) or not isinstance(d.get("outcomes"), dict):
+                out.append(f"{where}: not {{n, outcomes, last_step_miss_cm}}")
+                continue
+            counts, n = d["outcomes"], d.get("n")
+            bad = [c for c, k in counts.items() if c not in OUTCOMES or type(k) is not int or k < 0]
+            miss = d.get("last_step_miss_cm")
+            if bad or type(n) is not int or sum(counts.values()) != n:
+                out.append(f"{where}: outcome counts {counts} do not sum to n = {n!r}")
+            if miss is not None and not (type(miss) in (int, float) and miss >= 0):
+                out.append(f"{where}.last_step_miss_cm = {miss!r}")
     return out
 
 

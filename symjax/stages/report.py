@@ -10,11 +10,13 @@ import jax
 import numpy as np
 
 from symjax.config import Config
-from symjax.io import read_json, write_json
+from symjax.io import read_json, read_jsonl, write_json
 from symjax.sim.objects import ObjectError, resolve_object
 from symjax.stages import ORDER, do_nothing, paper
 from symjax.stages.figures import learning_curves, planning_chart
+from symjax.stages.outcomes import outcome_table, task2_outcomes
 from symjax.stages.report_tables import (
+    METHODS,
     fewshot_table,
     p_value,
     planning_table,
@@ -25,6 +27,9 @@ from symjax.stages.results import TABLE_KEYS, TaskTable
 from symjax.stages.schema import BitAblation, CnmpResults, TableOne
 from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
 
+# every stage's per-test records (act.records), under the run directory
+RECORDS = ("plan/tests.jsonl", "plan/oracle_tests.jsonl", "plan/fewshot_tests.jsonl",
+           "baseline/tests.jsonl")  # fmt: skip
 CHART = "planning_tables.png"  # Tables II and III as bars, in out/figures/
 CURVES = "learning_curves.png"
 
@@ -140,6 +145,10 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     if timing:
         timing["total"] = sum(s["seconds"] for s in stages.values() if s.get("done"))
         res["timing_s"] = timing
+    records = [r for f in RECORDS if (out / f).exists() for r in read_jsonl(out / f)]
+    outcomes = task2_outcomes(records)
+    if outcomes:
+        res["task2_outcomes"] = outcomes
     figures = copy_figures(out)
     res["figures"] = figures + _report_figures(res, out, objects)
     res["videos"] = (stages.get("videos") or {}).get("videos", [])
@@ -256,6 +265,8 @@ def render_report(
         L += [f"Both tables as a chart: [{CHART}](figures/{CHART}).", ""]
     if novel:
         L += fewshot_table(res, novel)
+    if "task2_outcomes" in res:
+        L += outcome_table(res["task2_outcomes"], dict(METHODS))
     if "bit_ablation" in res:
         ab = res["bit_ablation"]
         objs = list(next(iter(ab.values()))["task1_error_cm"])
