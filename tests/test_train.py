@@ -109,6 +109,10 @@ def test_table1_end_to_end_on_debug(ds_dir, debug_cfg, tmp_path):
     assert set(s["object_x_z_o"]) == {"cube", "block_x"}
     assert (tmp_path / "t1" / "figures" / "learned_effects_cube_2d.png").stat().st_size > 1000
     assert json.loads((tmp_path / "t1" / "results.json").read_text())["preset"] == "debug"
+    for seeds in res["per_seed"].values():  # every seed's layout floor, fitted on its train rows
+        for d in seeds:
+            assert 0 < d["layout_floor_cm"] < 100 and 0 <= d["layout_unseen_cells"] <= 1
+            assert set(d["layout_floor_by_object_cm"]) == {"cube", "block_x"}
     # a later single-variant run (e.g. one GPU call per variant) keeps the others in the table
     again = main(debug_cfg, ds_dir, tmp_path / "t1", variants=["single_stage"], progress=False)
     assert again["effect_error_cm"] == res["effect_error_cm"]
@@ -150,6 +154,26 @@ def test_code_usage_and_stage1_collapse_are_read_from_the_symbols():
     rare = za.copy()
     rare[0] = 31
     assert codes_in_use(rare, prim, 32)["push"] == 3
+
+
+def test_layout_floor_is_the_error_of_the_cell_means():
+    """Two cells whose effects are constant per cell: the floor is 0 on rows of those cells; a
+    row of a cell no fitting row holds gets the mean of all fitting rows."""
+    from symjax.train.evaluate import layout_floor_cm
+
+    T = 4
+    a, b = np.full((T, 3), 0.01), np.full((T, 3), -0.01)
+    fit_cells = np.array([3, 3, 7, 7, 7])
+    fit = np.stack([a, a, b, b, b])
+    floor, unseen = layout_floor_cm(fit_cells, fit, np.array([7, 3]), np.stack([b, a]))
+    assert floor == pytest.approx([0.0, 0.0]) and unseen == 0.0
+    # cell 5 is unseen: predicted by the mean of all fitting rows (-0.002 per axis)
+    floor, unseen = layout_floor_cm(fit_cells, fit, np.array([5, 3]), np.stack([a, a]))
+    assert floor == pytest.approx([100 * 3 * 0.012, 0.0]) and unseen == 0.5
+    # noise within a cell: the mean's error is the noise's mean absolute deviation
+    noisy = np.stack([a + 0.002, a - 0.002])
+    floor, _ = layout_floor_cm(np.array([3, 3]), noisy, np.array([3]), noisy[:1])
+    assert floor == pytest.approx([100 * 3 * 0.002])
 
 
 def test_code_usage_entropy_is_one_for_even_codes_and_zero_for_one_code():

@@ -61,23 +61,36 @@ def seed_cell(d: dict | None, digits: int = 2) -> str:
 
 
 def seed_table(per_seed: dict) -> list[str]:
-    """One row per variant and seed: error, symbols in use, whether stage 1 collapsed."""
+    """One row per variant and seed: error, the layout floor (where recorded), symbols in use,
+    whether stage 1 collapsed."""
     if not per_seed:
         return []
+    floor = any("layout_floor_cm" in d for seeds in per_seed.values() for d in seeds)
     L = [
         "",
-        "| variant | seed | error (cm) | object symbols | action codes per primitive "
-        "(push / pick-X / pick-Y) | stage 1 collapsed |",
-        "| --- | ---: | ---: | ---: | --- | --- |",
+        "| variant | seed | error (cm) |"
+        + (" layout floor (cm) |" if floor else "")
+        + " object symbols | action codes per primitive (push / pick-X / pick-Y) | "
+        "stage 1 collapsed |",
+        "| --- | ---: | ---: |" + (" ---: |" if floor else "") + " ---: | --- | --- |",
     ]
     for v, seeds in per_seed.items():
         for d in seeds:
             codes = " / ".join(str(n) for n in d["action_codes_per_primitive"].values())
+            f = d.get("layout_floor_cm")
+            cell = (f" {'—' if f is None else f'{f:.2f}'} |") if floor else ""
             L.append(
-                f"| {v} | {d['seed']} | {d['effect_error_cm']:.2f} | "
+                f"| {v} | {d['seed']} | {d['effect_error_cm']:.2f} |{cell} "
                 f"{d['distinct_object_symbols']} | {codes} | "
                 f"{'yes' if d['stage1']['collapsed'] else 'no'} |"
             )
+    if floor:
+        L += [
+            "",
+            "*Layout floor*: the error of predicting each test row by the mean recorded effect of "
+            "the training rows that share its (z_o, z_a): the best a decoder that sees only the "
+            "symbols can do with this seed's symbols (docs/experiments.md).",
+        ]
     return L
 
 

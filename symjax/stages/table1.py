@@ -104,7 +104,7 @@ def main(
         trained[v] = tr
         errors[v] = effect_errors_cm(tr, ds)
         sym[v] = symbol_stats(tr, ds, tr.splits.test)
-        per_seed[v] = seed_report(tr, ds, tr.splits.test)
+        per_seed[v] = seed_report(tr, ds, tr.splits.test, fit=tr.splits.train)
     for v in variants:  # per variant, so runs of single variants (parallel calls) merge
         record = VariantErrors(errors[v].tolist(), sym[v], per_seed[v], list(seeds))
         write_json(out / v / "effect_errors.json", record.to_dict(), indent=None, sort_keys=False)

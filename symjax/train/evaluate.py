@@ -94,12 +94,37 @@ def stage1_codes(za: np.ndarray, prim: np.ndarray, s_a: int, k: int) -> dict:
     return {"codes": table, "collapsed": dead or len(set(major)) < len(major)}
 
 
-def seed_report(tr: Trained, ds: Dataset, idx: np.ndarray) -> list[dict]:
+def layout_floor_cm(
+    cells_fit: np.ndarray, effects_fit: np.ndarray, cells: np.ndarray, effects: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """The error (cm, L1 over xyz, mean over time) [N] of predicting each row's position effect
+    [N, T, 3] by the mean effect of the fitting rows in its symbol cell (cells [N] and
+    cells_fit [M]: one integer per (z_o, z_a)): the best any decoder that sees only the symbols
+    can do under this layout, up to the mean's being the L2 and not the L1 optimum. A cell no
+    fitting row holds is predicted by the mean of all fitting rows; returns also the share of
+    rows in such cells."""
+    keys, inv = np.unique(cells_fit, return_inverse=True)
+    sums = np.zeros((len(keys),) + effects_fit.shape[1:])
+    np.add.at(sums, inv, effects_fit)
+    means = sums / np.bincount(inv, minlength=len(keys))[:, None, None]
+    pos = np.searchsorted(keys, cells).clip(0, len(keys) - 1)
+    seen = keys[pos] == cells
+    pred = np.where(seen[:, None, None], means[pos], effects_fit.mean(0))
+    return 100 * np.abs(pred - effects).sum(-1).mean(-1), float(1 - seen.mean())
+
+
+def seed_report(
+    tr: Trained, ds: Dataset, idx: np.ndarray, fit: np.ndarray | None = None
+) -> list[dict]:
     """Per seed, on rows idx: the position-effect error (cm; the paper's L1 over xyz, and the
     per-element mean absolute error, a third of it) overall, per object and per primitive; the
     object symbol of each object (majority) and how many are distinct; action codes in use per
-    primitive; the stage-1 codes and whether the bottleneck collapsed there."""
+    primitive; the stage-1 codes and whether the bottleneck collapsed there. With fit (the
+    training rows): the layout floor (`layout_floor_cm`, cells fitted on those rows) overall and
+    per object, and the share of rows idx in cells no training row holds."""
     pred, zo, za = tr.predict(ds.arrays["depth"][idx], ds.arrays["actions"][idx])
+    if fit is not None:
+        _, zo_fit, za_fit = tr.predict(ds.arrays["depth"][fit], ds.arrays["actions"][fit])
     target = ds.arrays["effects"][idx]
     obj, prim = ds.arrays["object"][idx], ds.arrays["primitive"][idx]
     s_a = tr.cfg.model.s_a
@@ -134,4 +159,21 @@ def seed_report(tr: Trained, ds: Dataset, idx: np.ndarray) -> list[dict]:
                 "stage1": stage1_codes(za_s, prim, s_a, k),
             }
         )
+        if fit is not None:
+            cell = lambda o, a: np.asarray(bits_to_int(o)) * 2**s_a + np.asarray(bits_to_int(a))  # noqa: E731
+            floor, unseen = layout_floor_cm(
+                cell(zo_fit[s], za_fit[s]),
+                ds.arrays["effects"][fit][..., :3],
+                cell(zo[s], za[s]),
+                target[..., :3],
+            )
+            out[-1] |= {
+                "layout_floor_cm": float(floor.mean()),
+                "layout_floor_by_object_cm": {
+                    n: float(floor[obj == j].mean())
+                    for j, n in enumerate(ds.objects)
+                    if (obj == j).any()
+                },
+                "layout_unseen_cells": unseen,
+            }
     return out
