@@ -15,6 +15,12 @@ def test_wilson_interval_matches_the_hand_worked_bounds():
     # 10 of 20: centre 0.5, half z sqrt(0.0125 + z^2 / 1600) / (1 + z^2 / 20) = 0.200702
     assert wilson_interval(10, 20) == pytest.approx((0.299298, 0.700702), abs=1e-6)
     assert wilson_interval(20, 20) == pytest.approx((1 - 0.161125, 1.0), abs=1e-6)
+    # at 0 or n successes the interval starts (ends) at the rate itself, whatever the rounding
+    # of the bound there (a bar's error bars are never negative)
+    for n in (1, 7, 20, 100, 300, 1000):
+        assert wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0
+        lo, hi = wilson_interval(1, n)
+        assert lo <= 1 / n <= hi
     with pytest.raises(ValueError):
         wilson_interval(3, 2)
 

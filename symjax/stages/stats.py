@@ -57,8 +57,9 @@ def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float,
     p = successes / n
     centre = (p + z**2 / (2 * n)) / (1 + z**2 / n)
     half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / (1 + z**2 / n)
-    # clipped for rounding only: at 0 or n successes one bound is 0 or 1 up to the last bit
-    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+    # clipped for rounding only: at 0 or n successes one bound is 0 or 1 up to the last bit, on
+    # either side of it (3.5e-16 above 0 at 0 of 100), and the interval always holds p
+    return float(min(p, max(0.0, centre - half))), float(max(p, min(1.0, centre + half)))
 
 
 def error_interval(per_test) -> dict:
