@@ -11,7 +11,7 @@ import numpy as np
 from symjax.act.engines import stage_engines
 from symjax.act.execute import Controller, Job, execute_jobs
 from symjax.act.records import episode_records
-from symjax.act.tasks import stacked, task1_tests, task2_tests, task_params
+from symjax.act.tasks import make_tests, stacked, task_params
 from symjax.config import Config
 from symjax.library import EffectLibrary
 from symjax.sim.backends import make_engine
@@ -51,8 +51,9 @@ def scene_batches(cfg: Config, task: int, obj: str, n: int, seed: int, test: int
     """The n seeded tests of `task` on `obj` (test: only that one of them), split per scene (one
     per target height in Task 2) -> (tests, rest_z, [(scene, rows [b] into tests, start qpos
     [b, nq])])."""
-    rest_z = build_scene(obj).rest_z
-    tests = (task1_tests if task == 1 else task2_tests)(cfg, n, seed, rest_z)
+    base = build_scene(obj)
+    rest_z = base.rest_z
+    tests = make_tests(cfg, task, n, seed, base)
     if test is not None:
         tests, n = tests.take([test]), 1
     heights = [None] if task == 1 else sorted(set(tests.target_height.tolist()))

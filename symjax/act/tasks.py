@@ -16,6 +16,7 @@ from symjax.planning import PlanParams
 
 TARGET_HEIGHTS = (0.04, 0.06, 0.08, 0.10)  # stacking-block heights (m): a few, so MJX compiles few
 TARGET_HALF = 0.04  # the target block is 8 x 8 cm
+CLEARANCE = 0.01  # planned paths keep this far from the target block (m)
 # Task 2's goal: the object held this far above resting on the target's top (m), then let go
 DROP_RANGE = (0.01, 0.10)
 GOAL_MARGIN = 0.03  # Task 1 goals lie this far inside the workspace (m)
@@ -49,15 +50,16 @@ def _inside(p: np.ndarray, cfg: Config, margin: float) -> bool:
     return x0 + margin <= p[0] <= x1 - margin and y0 + margin <= p[1] <= y1 - margin
 
 
-def _draw(rng, cfg: Config, d_range: tuple[float, float], margin: float, what: str):
+def _draw(rng, cfg: Config, d_range: tuple[float, float], margin: float, what: str, apart=None):
     """(start [2], point [2]): a start uniform on the workspace and a point d_range away in a
-    uniform direction, `margin` inside the workspace; TaskError after MAX_DRAWS tries."""
+    uniform direction, `margin` inside the workspace and, with apart [2], not within apart of the
+    start on both axes; TaskError after MAX_DRAWS tries."""
     (x0, x1), (y0, y1) = cfg.sim.workspace_x, cfg.sim.workspace_y
     for _ in range(MAX_DRAWS):
         s = rng.uniform([x0, y0], [x1, y1])
         ang, dist = rng.uniform(0, 2 * np.pi), rng.uniform(*d_range)
         p = s + dist * np.array([np.cos(ang), np.sin(ang)])
-        if _inside(p, cfg, margin):
+        if _inside(p, cfg, margin) and (apart is None or not np.all(np.abs(p - s) < apart)):
             return s, p
     raise TaskError(
         f"no {what} {d_range[0]:.2f}-{d_range[1]:.2f} m from a start fits {margin:.2f} m inside "
@@ -78,27 +80,43 @@ def task1_tests(cfg: Config, n: int, seed: int, rest_z: float) -> Tests:
     return Tests(1, start, goal, np.stack([nan, nan], 1), nan)
 
 
-def task2_tests(cfg: Config, n: int, seed: int, rest_z: float) -> Tests:
+def task2_tests(
+    cfg: Config, n: int, seed: int, rest_z: float, half_extent: np.ndarray | None = None
+) -> Tests:
     """Start uniform on the workspace; a target block of a random height from TARGET_HEIGHTS
-    10-25 cm away, its footprint on the workspace; goal = the middle of the DROP_RANGE segment
-    above resting on its top centre (`drop_span`: the plan ends holding the object anywhere along
-    it, over the target, and the epilogue lets it go)."""
+    10-25 cm away, its footprint on the workspace and clear of the object's (half_extent [>= 2]
+    of the object at rest, None: a point): the object's centre outside the planner's obstacle,
+    the target grown by the object's half size and CLEARANCE (`target_obstacles`); goal = the
+    middle of the DROP_RANGE segment above resting on its top centre (`drop_span`: the plan ends
+    holding the object anywhere along it, over the target, and the epilogue lets it go)."""
     rng = np.random.default_rng([2, seed])
     start, txy = np.zeros((n, 2)), np.zeros((n, 2))
     height = rng.choice(TARGET_HEIGHTS, size=n)
+    apart = None if half_extent is None else obstacle_half(half_extent)
     for i in range(n):
-        start[i], txy[i] = _draw(rng, cfg, (0.10, 0.25), TARGET_HALF, "Task 2 target")
+        start[i], txy[i] = _draw(rng, cfg, (0.10, 0.25), TARGET_HALF, "Task 2 target", apart)
     mid = (DROP_RANGE[0] + DROP_RANGE[1]) / 2
     goal = np.concatenate([txy, (height + rest_z + mid)[:, None]], axis=1)
     return Tests(2, start, goal, txy, height)
 
 
-CLEARANCE = 0.01  # planned paths keep this far from the target block (m)
+def make_tests(cfg: Config, task: int, n: int, seed: int, scene) -> Tests:
+    """The n seeded tests `seed` of `task` for the object of `scene` (its resting height and, in
+    Task 2, its half extents, so that the target is drawn clear of it)."""
+    if task == 1:
+        return task1_tests(cfg, n, seed, scene.rest_z)
+    return task2_tests(cfg, n, seed, scene.rest_z, scene.half_extent)
 
 
 def drop_span(task: int) -> float:
     """Half-length (m) of the vertical goal segment of a task's tests (`PlanParams.goal_span`)."""
     return (DROP_RANGE[1] - DROP_RANGE[0]) / 2 if task == 2 else 0.0
+
+
+def obstacle_half(half_extent) -> np.ndarray:
+    """Half size [2] (x, y) of the target block grown by an object's half extents and CLEARANCE:
+    the box its centre must stay out of."""
+    return TARGET_HALF + np.asarray(half_extent[:2], np.float64) + CLEARANCE
 
 
 def target_obstacles(tests: Tests, half_extent: np.ndarray, rest_z: float) -> list[tuple]:
@@ -107,7 +125,7 @@ def target_obstacles(tests: Tests, half_extent: np.ndarray, rest_z: float) -> li
     above its top), for Task 1 none. -> [B] tuples of (x0, y0, z0, x1, y1, z1) boxes."""
     if tests.task != 2:
         return [()] * len(tests.start)
-    grow = TARGET_HALF + np.asarray(half_extent[:2]) + CLEARANCE
+    grow = obstacle_half(half_extent)
     out = []
     for (x, y), h in zip(tests.target_xy, tests.target_height, strict=True):
         top = float(h + rest_z + CLEARANCE)

@@ -63,17 +63,17 @@ def _stats(wall: list[float], cpu: list[float], results: list) -> dict:
 
 def plan_cases(cfg: Config, z_o_of: dict[str, list[int]]) -> list[tuple]:
     """(task, object, z_o, start [3], goal [3]) of run 0's tests of every task object."""
-    from symjax.act.tasks import task1_tests, task2_tests
+    from symjax.act.tasks import make_tests
     from symjax.sim.scene import build_scene
 
     cases = []
     for obj, z_os in z_o_of.items():
-        rest_z = build_scene(obj).rest_z
-        for task, make in ((1, task1_tests), (2, task2_tests)):
-            tests = make(cfg, cfg.plan.tests_per_object, 0, rest_z)
+        scene = build_scene(obj)
+        for task in (1, 2):
+            tests = make_tests(cfg, task, cfg.plan.tests_per_object, 0, scene)
             for z_o in z_os:
                 for s, g in zip(tests.start, tests.goal, strict=True):
-                    cases.append((task, obj, z_o, np.array([s[0], s[1], rest_z]), g))
+                    cases.append((task, obj, z_o, np.array([s[0], s[1], scene.rest_z]), g))
     return cases
 
 

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from symjax.act.tasks import Tests, stacked, task1_tests, task2_tests
+from symjax.act.tasks import Tests, make_tests, stacked
 from symjax.config import Config, get_config
 from symjax.envs.stepping import at_home, release, run_chunk
 from symjax.sim.backends import make_engine
@@ -123,8 +123,9 @@ class TaskEnv(gym.Env):
     def tests(self, seed: int) -> Tests:
         """The seeded test set `seed` of this config ([n_tests] tests)."""
         if seed not in self._tests:
-            make = task1_tests if self.task == 1 else task2_tests
-            self._tests[seed] = make(self.cfg, self.n_tests, seed, self.rest_z)
+            self._tests[seed] = make_tests(
+                self.cfg, self.task, self.n_tests, seed, build_scene(self.obj)
+            )
         return self._tests[seed]
 
     def _engine(self, height):

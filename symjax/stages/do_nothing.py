@@ -20,11 +20,14 @@ def start_positions(tests: Tests, rest_z: float) -> np.ndarray:
     return np.concatenate([tests.start, np.full((len(tests.start), 1), rest_z)], axis=1)
 
 
-def do_nothing(cfg: Config, rest_z: float, runs: int, n: int) -> dict:
-    """-> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool} of the object that
-    stays where runs x n tests (seeds 0..runs-1, as `run_tests` draws them) start."""
+def do_nothing(
+    cfg: Config, rest_z: float, runs: int, n: int, half_extent: np.ndarray | None = None
+) -> dict:
+    """-> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool} of the object (resting
+    at rest_z, of half_extent as act.tasks.task2_tests takes it) that stays where runs x n tests
+    (seeds 0..runs-1, as `run_tests` draws them) start."""
     t1 = [task1_tests(cfg, n, r, rest_z) for r in range(runs)]
-    t2 = [task2_tests(cfg, n, r, rest_z) for r in range(runs)]
+    t2 = [task2_tests(cfg, n, r, rest_z, half_extent) for r in range(runs)]
     return {
         "task1_errors_cm": np.stack(
             [100 * np.linalg.norm(start_positions(t, rest_z) - t.goal, axis=1) for t in t1]
@@ -40,7 +43,9 @@ def main(cfg: Config, objects) -> dict:
     per_test: dict = {"task1": {}, "task2": {}}
     for obj in objects:
         name = resolve_object(obj).name
-        r = do_nothing(cfg, build_scene(obj).rest_z, cfg.plan.runs, cfg.plan.tests_per_object)
+        scene = build_scene(obj)
+        n, runs = cfg.plan.tests_per_object, cfg.plan.runs
+        r = do_nothing(cfg, scene.rest_z, runs, n, scene.half_extent)
         e, s = r["task1_errors_cm"], r["task2_success"]
         res["task1_error_cm"][name] = summary(e.mean(axis=1)) | error_interval(e)
         res["task2_success_pct"][name] = summary(100.0 * s.mean(axis=1)) | success_interval(s)
