@@ -113,6 +113,9 @@ def test_table1_end_to_end_on_debug(ds_dir, debug_cfg, tmp_path):
         for d in seeds:
             assert 0 < d["layout_floor_cm"] < 100 and 0 <= d["layout_unseen_cells"] <= 1
             assert set(d["layout_floor_by_object_cm"]) == {"cube", "block_x"}
+            for g in d["shared_object_symbols"]:  # only objects this seed gives one symbol
+                a, b = g["objects"]
+                assert d["object_symbols"][a] == d["object_symbols"][b] == g["z_o"]
     # a later single-variant run (e.g. one GPU call per variant) keeps the others in the table
     again = main(debug_cfg, ds_dir, tmp_path / "t1", variants=["single_stage"], progress=False)
     assert again["effect_error_cm"] == res["effect_error_cm"]
@@ -174,6 +177,37 @@ def test_layout_floor_is_the_error_of_the_cell_means():
     noisy = np.stack([a + 0.002, a - 0.002])
     floor, _ = layout_floor_cm(np.array([3, 3]), noisy, np.array([3]), noisy[:1])
     assert floor == pytest.approx([100 * 3 * 0.002])
+
+
+def test_shared_symbol_gap_tells_one_behaviour_from_two():
+    """Three objects under the same actions: b behaves as a (their effects differ by noise
+    only), c moves twice as far; sharing a symbol, a-b has a gap near the noise, a-c far above."""
+    from types import SimpleNamespace
+
+    from symjax.train.evaluate import shared_symbol_gaps
+
+    rng = np.random.default_rng(0)
+    per, T = 40, 5  # rows per object; one push direction per row, 8 sectors
+    direction = np.tile(np.arange(8) * np.pi / 4, per // 8)
+    move = np.stack([np.cos(direction), np.sin(direction), 0 * direction], -1)  # [per, 3]
+    effects, objects = [], []
+    for j, scale in enumerate((0.05, 0.05, 0.10)):
+        ramp = np.linspace(0, 1, T)[None, :, None]
+        effects.append(scale * move[:, None] * ramp + rng.normal(0, 0.005, (per, T, 3)))
+        objects.append(np.full(per, j))
+    n = 3 * per
+    arrays = {"effects": np.concatenate(effects), "object": np.concatenate(objects),
+              "primitive": np.zeros(n, int),
+              "params": np.stack([np.tile(direction, 3), np.full(n, 0.1)], 1)}  # fmt: skip
+    ds = SimpleNamespace(arrays=arrays, objects=["a", "b", "c"], n=n)
+    out = shared_symbol_gaps({"a": 0, "b": 0, "c": 0}, ds, np.arange(n))
+    gaps = {tuple(g["objects"]): g for g in out}
+    assert set(gaps) == {("a", "b"), ("a", "c"), ("b", "c")}
+    assert all(g["cells"] == 8 for g in out)
+    ab, ac = gaps[("a", "b")], gaps[("a", "c")]
+    assert ab["gap_cm"] < 2 * ab["noise_cm"]  # one behaviour: a gap of the noise's size
+    assert ac["gap_cm"] > 3 * ac["noise_cm"]  # 5 cm further at the end: well above it
+    assert shared_symbol_gaps({"a": 0, "b": 1, "c": 2}, ds, np.arange(n)) == []
 
 
 def test_code_usage_entropy_is_one_for_even_codes_and_zero_for_one_code():

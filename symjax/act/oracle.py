@@ -18,8 +18,9 @@ import functools
 import numpy as np
 
 from symjax.config import SimConfig
+from symjax.data.stats import cells
 from symjax.library import EffectLibrary
-from symjax.sim.primitives import PRIMITIVES, PUSH
+from symjax.sim.primitives import PRIMITIVES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,18 +49,6 @@ def symbol_table(z_a: np.ndarray, primitive: np.ndarray, params: np.ndarray, n: 
         direc[a] = float(np.angle(np.exp(1j * params[rows, 0]).mean()))
         lift[a] = float(params[rows, 1].mean())
     return ActionTable(prim, direc, lift, support)
-
-
-def cells(primitive: np.ndarray, params: np.ndarray, n_dir: int, n_lift: int) -> np.ndarray:
-    """Cell of each interaction [N]: primitive x direction sector (n_dir, the first centred on
-    0 rad) x lift band (n_lift equal bands of the picks' lift heights; pushes have one)."""
-    sector = np.floor((params[:, 0] / (2 * np.pi) * n_dir + 0.5)).astype(int) % n_dir
-    lifts = params[:, 1]
-    picks = primitive != PUSH
-    lo, hi = (lifts[picks].min(), lifts[picks].max()) if picks.any() else (0.0, 1.0)
-    band = np.clip(((lifts - lo) / max(hi - lo, 1e-9) * n_lift).astype(int), 0, n_lift - 1)
-    band = np.where(picks, band, 0)
-    return (primitive * n_dir + sector) * n_lift + band
 
 
 def data_library(

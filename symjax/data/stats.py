@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from symjax.sim.primitives import PRIMITIVES
+from symjax.sim.primitives import PRIMITIVES, PUSH
 
 LIFT_M = 0.03  # the object rose this far above its start at some point
 DISPLACE_M = 0.03  # its final xy position is this far from the start
@@ -17,6 +17,18 @@ def interaction_outcomes(positions: np.ndarray) -> dict[str, np.ndarray]:
     rise = positions[:, :, 2].max(axis=1) - positions[:, 0, 2]
     disp = np.linalg.norm(positions[:, -1, :2] - positions[:, 0, :2], axis=1)
     return {"lifted": rise > LIFT_M, "displaced": disp > DISPLACE_M, "displacement": disp}
+
+
+def cells(primitive: np.ndarray, params: np.ndarray, n_dir: int, n_lift: int) -> np.ndarray:
+    """Cell of each interaction [N]: primitive x direction sector (n_dir, the first centred on
+    0 rad) x lift band (n_lift equal bands of the picks' lift heights; pushes have one)."""
+    sector = np.floor((params[:, 0] / (2 * np.pi) * n_dir + 0.5)).astype(int) % n_dir
+    lifts = params[:, 1]
+    picks = primitive != PUSH
+    lo, hi = (lifts[picks].min(), lifts[picks].max()) if picks.any() else (0.0, 1.0)
+    band = np.clip(((lifts - lo) / max(hi - lo, 1e-9) * n_lift).astype(int), 0, n_lift - 1)
+    band = np.where(picks, band, 0)
+    return (primitive * n_dir + sector) * n_lift + band
 
 
 def dataset_stats(arrays: dict[str, np.ndarray], objects: list[str]) -> dict:

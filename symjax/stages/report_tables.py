@@ -84,6 +84,15 @@ def seed_table(per_seed: dict) -> list[str]:
                 f"{d['distinct_object_symbols']} | {codes} | "
                 f"{'yes' if d['stage1']['collapsed'] else 'no'} |"
             )
+    shared = [(v, d["seed"], g) for v, seeds in per_seed.items() for d in seeds
+              for g in d.get("shared_object_symbols", [])]  # fmt: skip
+    if shared:
+        L += ["", "Objects sharing an object symbol, and how far their recorded position effects "
+              "lie apart under the same primitive and direction (cm, mean over cells) against "
+              "the gap sampling noise alone leaves:", ""]  # fmt: skip
+        L += [f"- {v} seed {seed}: {' and '.join(g['objects'])} (z_o={g['z_o']}): "
+              f"{g['gap_cm']:.2f} vs {g['noise_cm']:.2f} over {g['cells']} cells"
+              for v, seed, g in shared]  # fmt: skip
     if floor:
         L += [
             "",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from symjax.data.dataset import Dataset
+from symjax.data.stats import cells
 from symjax.models.bottleneck import bits_to_int
 from symjax.sim.primitives import PRIMITIVES
 from symjax.train.inference import Trained
@@ -113,13 +114,63 @@ def layout_floor_cm(
     return 100 * np.abs(pred - effects).sum(-1).mean(-1), float(1 - seen.mean())
 
 
+# cells of the shared-symbol comparison: primitive x 8 direction sectors (lifts pooled)
+GAP_DIRECTIONS = 8
+
+
+def _cell_gap(a: np.ndarray, b: np.ndarray, ca: np.ndarray, cb: np.ndarray) -> tuple[float, int]:
+    """Mean over the cells both hold (2+ rows each) of the L1 (cm, over xyz, mean over time)
+    between the mean position effects [T, 3] of rows a [Na, T, 3] and b in that cell."""
+    gaps = []
+    for k in np.intersect1d(ca, cb):
+        x, y = a[ca == k], b[cb == k]
+        if len(x) >= 2 and len(y) >= 2:
+            gaps.append(100 * np.abs(x.mean(0) - y.mean(0)).sum(-1).mean())
+    return (float(np.mean(gaps)) if gaps else float("nan")), len(gaps)
+
+
+def shared_symbol_gaps(object_symbols: dict[str, int], ds: Dataset, rows: np.ndarray) -> list:
+    """For each pair of objects that one seed gives the same object symbol (object_symbols
+    {name: z_o}): how far their recorded position effects lie apart under the same action
+    (`gap_cm`: the mean over primitive x direction cells of the L1 between the two objects'
+    cell means, on rows `rows`), against the same measure between two halves of one object's
+    rows divided by sqrt 2 (`noise_cm`, both objects averaged; a half's mean is noisier by sqrt 2
+    than a whole object's): objects of one behaviour have a gap near the noise.
+    -> [{objects: [a, b], z_o, gap_cm, noise_cm, cells}]."""
+    a = ds.arrays
+    eff = a["effects"][rows][..., :3]
+    cell = cells(a["primitive"][rows], a["params"][rows], GAP_DIRECTIONS, 1)
+    obj = a["object"][rows]
+    idx = {name: ds.objects.index(name) for name in object_symbols}
+    out = []
+    names = sorted(object_symbols, key=ds.objects.index)
+    for i, x in enumerate(names):
+        for y in names[i + 1 :]:
+            if object_symbols[x] != object_symbols[y]:
+                continue
+            mx, my = obj == idx[x], obj == idx[y]
+            gap, n = _cell_gap(eff[mx], eff[my], cell[mx], cell[my])
+            halves = []
+            for m in (mx, my):  # every other row of each cell to each half
+                r = np.nonzero(m)[0]
+                r = r[np.argsort(cell[r], kind="stable")]
+                h1, h2 = r[0::2], r[1::2]
+                halves.append(_cell_gap(eff[h1], eff[h2], cell[h1], cell[h2])[0])
+            out.append({"objects": [x, y], "z_o": int(object_symbols[x]),
+                        "gap_cm": gap, "noise_cm": float(np.nanmean(halves) / np.sqrt(2)),
+                        "cells": n})  # fmt: skip
+    return out
+
+
 def seed_report(
     tr: Trained, ds: Dataset, idx: np.ndarray, fit: np.ndarray | None = None
 ) -> list[dict]:
     """Per seed, on rows idx: the position-effect error (cm; the paper's L1 over xyz, and the
     per-element mean absolute error, a third of it) overall, per object and per primitive; the
     object symbol of each object (majority) and how many are distinct; action codes in use per
-    primitive; the stage-1 codes and whether the bottleneck collapsed there. With fit (the
+    primitive; the stage-1 codes and whether the bottleneck collapsed there; for objects that
+    share an object symbol, how far their recorded effects differ (`shared_symbol_gaps`, over
+    every interaction of the dataset). With fit (the
     training rows): the layout floor (`layout_floor_cm`, cells fitted on those rows) overall and
     per object, and the share of rows idx in cells no training row holds."""
     pred, zo, za = tr.predict(ds.arrays["depth"][idx], ds.arrays["actions"][idx])
@@ -159,6 +210,8 @@ def seed_report(
                 "stage1": stage1_codes(za_s, prim, s_a, k),
             }
         )
+        # the recorded effects of every interaction (not only rows idx) tell the behaviours apart
+        out[-1]["shared_object_symbols"] = shared_symbol_gaps(objects, ds, np.arange(ds.n))
         if fit is not None:
             cell = lambda o, a: np.asarray(bits_to_int(o)) * 2**s_a + np.asarray(bits_to_int(a))  # noqa: E731
             floor, unseen = layout_floor_cm(
