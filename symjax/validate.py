@@ -13,6 +13,10 @@ REACH = (0.30, 1.15)
 MAX_OBJECT = (0.27, 0.20)
 
 
+MAX_PER_OBJECT = 1_000_000  # interactions per object: ~2 GB of dataset each
+SEED_LIMIT = 2**31  # seeds become JAX keys and NumPy int64 columns
+
+
 class ConfigError(ValueError):
     """A config value that would give a wrong or empty run; the message names the field."""
 
@@ -72,6 +76,21 @@ def check_values(cfg: Config) -> None:
         raise ConfigError(f"train.val_fraction must be in [0, 1), got {t.val_fraction}")
     if not t.seeds:
         raise ConfigError("train.seeds must name at least one seed")
+    if len(set(t.seeds)) < len(t.seeds):
+        twice = sorted({x for x in t.seeds if t.seeds.count(x) > 1})
+        raise ConfigError(
+            f"train.seeds repeats {', '.join(map(str, twice))}: a repeated seed trains the same "
+            "network again, and the tests over seeds would count one run twice"
+        )
+    _check_seeds(cfg)
+    if cfg.collect.per_object > MAX_PER_OBJECT:
+        raise ConfigError(
+            f"collect.per_object must be at most {MAX_PER_OBJECT:,} (about 2 kB a row on disk), "
+            f"got {cfg.collect.per_object:,}"
+        )
+    names = [str(o) for o in cfg.collect.objects]
+    if len(set(names)) < len(names):
+        raise ConfigError(f"collect.objects names an object twice: {', '.join(names)}")
     for name, v in (("train.usage_weight", t.usage_weight), ("train.patience", t.patience),
                     ("cnmp.weight_decay", cfg.cnmp.weight_decay),
                     ("dp.steps_per_epoch", d.steps_per_epoch)):  # fmt: skip
@@ -109,6 +128,16 @@ def check_values(cfg: Config) -> None:
             raise ConfigError(f"{name} must be one of {', '.join(allowed)}, got {v!r}")
     _check_reach(cfg)
     check_ceiling(cfg)
+
+
+def _check_seeds(cfg: Config) -> None:
+    """Every seed a whole number in [0, SEED_LIMIT)."""
+    named = [("collect.seed", cfg.collect.seed), ("train.split_seed", cfg.train.split_seed),
+             ("cnmp.seed", cfg.cnmp.seed), ("ceiling.seed", cfg.ceiling.seed),
+             ("dp.seed", cfg.dp.seed)] + [("train.seeds", x) for x in cfg.train.seeds]  # fmt: skip
+    for name, v in named:
+        if not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v < SEED_LIMIT):
+            raise ConfigError(f"{name} must be a whole number in 0..{SEED_LIMIT - 1}, got {v!r}")
 
 
 def check_ceiling(cfg: Config) -> None:

@@ -39,6 +39,11 @@ def refused(res: subprocess.CompletedProcess, *words: str) -> None:
         ("--plan.bounds-x", "0.5 0.95", "must contain sim.workspace"),
         ("--plan.fewshot-rule", "vague", "plan.fewshot_rule"),
         ("--dp.sampler", "euler", "dp.sampler"),
+        ("--train.seeds", "0 0", "train.seeds repeats 0"),
+        ("--collect.seed", str(2**70), "collect.seed must be a whole number"),
+        ("--train.split-seed", "-1", "train.split_seed"),
+        ("--collect.per-object", str(10**12), "collect.per_object must be at most"),
+        ("--collect.objects", "cube cube", "names an object twice"),
     ],
 )
 def test_bad_values_are_refused_before_any_file_is_written(tmp_path, flag, value, field):
@@ -63,6 +68,13 @@ def test_objects_the_scene_cannot_hold_are_refused(tmp_path):
     weightless = _object(tmp_path, "light", '<geom type="box" size="0.02 0.02 0.02" mass="0"/>')
     refused(symjax_cli("collect", "--preset", "debug", "--out", str(tmp_path / "d"),
                        "--objects", weightless), "positive mass", "mass 0")  # fmt: skip
+    assert not (tmp_path / "d").exists()
+
+
+def test_two_object_files_of_one_name_are_refused(tmp_path):
+    other = _object(tmp_path, "cube", '<geom type="box" size="0.03 0.03 0.03" mass="0.1"/>')
+    refused(symjax_cli("collect", "--preset", "debug", "--out", str(tmp_path / "d"),
+                       "--objects", "cube", other), "both named 'cube'")  # fmt: skip
     assert not (tmp_path / "d").exists()
 
 

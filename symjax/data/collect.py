@@ -19,6 +19,7 @@ from symjax.data.stats import dataset_stats, format_stats
 from symjax.sharding import make_mesh
 from symjax.sim.backends import make_engine, resolve_backend
 from symjax.sim.explore import plan_interactions, record, row_seeds
+from symjax.sim.objects import ObjectError
 from symjax.sim.primitives import N_PARAMS
 from symjax.sim.scene import build_scene, check_mjx, file_hashes
 
@@ -86,6 +87,13 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
     """Write (or finish) the dataset of cfg into `out`; returns the final manifest."""
     backend = resolve_backend(cfg.collect.backend)
     scenes = [build_scene(o) for o in cfg.collect.objects]  # bad names fail here, before any I/O
+    names = [s.name for s in scenes]
+    for name in dict.fromkeys(n for n in names if names.count(n) > 1):
+        files = [str(o) for o, n in zip(cfg.collect.objects, names, strict=True) if n == name]
+        raise ObjectError(
+            f"collect.objects: {' and '.join(files)} are both named {name!r}; the dataset tells "
+            "objects apart by name: give one of them another body (or file) name"
+        )
     mesh = None
     if backend.startswith("mjx"):  # the interaction batch is split over these JAX devices
         mesh = make_mesh(cfg.devices)
