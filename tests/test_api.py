@@ -75,6 +75,7 @@ def agent_dir():
     return SHIPPED
 
 
+@pytest.mark.slow  # ~35 s; test_run_test_is_the_stages_test runs the same API calls
 def test_docs_agent_example_runs_on_the_shipped_agent(agent_dir, monkeypatch, capsys):
     monkeypatch.delenv("SYMJAX_AGENT", raising=False)  # the example's own default path
     monkeypatch.chdir(agent_dir.parents[3])

@@ -67,6 +67,7 @@ def test_numbers_reads_every_summary_table():
         assert key in names, key
 
 
+@pytest.mark.slow  # ~15 s; test_files_that_cannot_be_compared_are_refused runs the console
 def test_the_console_script_flags_an_edited_number(tmp_path):
     res = json.loads(QUICK.read_text())
     a, b = tmp_path / "a.json", tmp_path / "b.json"

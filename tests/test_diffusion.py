@@ -247,6 +247,7 @@ def _window_data(rng, N=4, T=12):
     }
 
 
+@pytest.mark.slow  # ~19 s; test_dp_lowdim trains the same U-Net a step
 def test_train_step_lowers_the_loss_on_fixed_windows(debug_cfg, debug_net):
     c = dataclasses.replace(debug_cfg.dp, lr=3e-3, warmup_steps=0)
     graphdef, params, rest = debug_net

@@ -3,6 +3,7 @@ resumes under another config. Each gets one line naming the problem (exit 2) and
 that blocks a correct rerun."""
 
 import json
+import re
 import shutil
 import subprocess
 
@@ -22,35 +23,57 @@ def refused(res: subprocess.CompletedProcess, *words: str) -> None:
         assert w in lines[0], lines[0]
 
 
+BAD_VALUES = [
+    ("--collect.per-object", "0", "collect.per_object"),
+    ("--collect.per-object", "-3", "collect.per_object"),
+    ("--collect.shard-size", "-2", "collect.shard_size"),
+    ("--collect.shard-size", "0", "collect.shard_size"),
+    ("--sim.duration-s", "0", "sim.duration_s"),
+    ("--train.lr", "-1", "train.lr"),
+    ("--train.epochs", "0", "train.epochs"),
+    ("--train.batch-size", "0", "train.batch_size"),
+    ("--sim.timestep", "0.001", "sim.timestep"),
+    ("--sim.workspace-x", "1.4 1.9", "sim.workspace"),
+    ("--plan.bounds-y", "0.3 -0.3", "plan.bounds_y"),
+    ("--plan.bounds-x", "0.5 0.95", "must contain sim.workspace"),
+    ("--plan.fewshot-rule", "vague", "plan.fewshot_rule"),
+    ("--dp.sampler", "euler", "dp.sampler"),
+    ("--train.seeds", "0 0", "train.seeds repeats 0"),
+    ("--collect.seed", str(2**70), "collect.seed must be a whole number"),
+    ("--train.split-seed", "-1", "train.split_seed"),
+    ("--collect.per-object", str(10**12), "collect.per_object must be at most"),
+    ("--collect.objects", "cube cube", "names an object twice"),
+]
+# through the console script in the default run: one per kind of check (the rest are slow there
+# and checked in-process below, where the same config and the same check_config run)
+CONSOLE = {0, 5, 8, 9, 12, 14, 18}
+
+
 @pytest.mark.parametrize(
     "flag,value,field",
-    [
-        ("--collect.per-object", "0", "collect.per_object"),
-        ("--collect.per-object", "-3", "collect.per_object"),
-        ("--collect.shard-size", "-2", "collect.shard_size"),
-        ("--collect.shard-size", "0", "collect.shard_size"),
-        ("--sim.duration-s", "0", "sim.duration_s"),
-        ("--train.lr", "-1", "train.lr"),
-        ("--train.epochs", "0", "train.epochs"),
-        ("--train.batch-size", "0", "train.batch_size"),
-        ("--sim.timestep", "0.001", "sim.timestep"),
-        ("--sim.workspace-x", "1.4 1.9", "sim.workspace"),
-        ("--plan.bounds-y", "0.3 -0.3", "plan.bounds_y"),
-        ("--plan.bounds-x", "0.5 0.95", "must contain sim.workspace"),
-        ("--plan.fewshot-rule", "vague", "plan.fewshot_rule"),
-        ("--dp.sampler", "euler", "dp.sampler"),
-        ("--train.seeds", "0 0", "train.seeds repeats 0"),
-        ("--collect.seed", str(2**70), "collect.seed must be a whole number"),
-        ("--train.split-seed", "-1", "train.split_seed"),
-        ("--collect.per-object", str(10**12), "collect.per_object must be at most"),
-        ("--collect.objects", "cube cube", "names an object twice"),
-    ],
-)
+    [pytest.param(*case, marks=() if i in CONSOLE else pytest.mark.slow)
+     for i, case in enumerate(BAD_VALUES)],
+)  # fmt: skip
 def test_bad_values_are_refused_before_any_file_is_written(tmp_path, flag, value, field):
     out = tmp_path / "data"
     refused(symjax_cli("collect", "--preset", "debug", "--out", str(out), flag, *value.split()),
             field)  # fmt: skip
     assert not out.exists()
+
+
+@pytest.mark.parametrize("flag,value,field", BAD_VALUES)
+def test_every_bad_value_is_refused_naming_its_field(flag, value, field):
+    """The check the console script runs before any file is written (cli_commands.check_config),
+    on the config its flags give (tyro over the preset, as cli.resolve_config)."""
+    import tyro
+
+    from symjax.cli_commands import check_config
+    from symjax.config import Config, get_config
+    from symjax.validate import ConfigError
+
+    cfg = tyro.cli(Config, default=get_config("debug"), args=[flag, *value.split()])
+    with pytest.raises(ConfigError, match=re.escape(field)):
+        check_config(cfg)
 
 
 def _object(tmp_path, name: str, geom: str) -> str:
@@ -140,11 +163,12 @@ def _train(data: str, out) -> subprocess.CompletedProcess:
     "what,edit,words",
     [
         ("dropped shard", lambda m: m["shards"].pop(1), ["not listed", "rows lost"]),
-        ("foreign path", lambda m: m["shards"][0].update(file="../shard-00000.npz"),
-         ["listed as file"]),
-        ("swapped objects", lambda m: m["objects"].reverse(), ["the collect plan puts"]),
-        ("duplicated shard", lambda m: m["shards"].append(dict(m["shards"][0], index=9)),
-         ["not in the collect plan"]),
+        pytest.param("foreign path", lambda m: m["shards"][0].update(file="../shard-00000.npz"),
+                     ["listed as file"], marks=pytest.mark.slow),
+        pytest.param("swapped objects", lambda m: m["objects"].reverse(),
+                     ["the collect plan puts"], marks=pytest.mark.slow),
+        pytest.param("duplicated shard", lambda m: m["shards"].append(dict(m["shards"][0],
+                     index=9)), ["not in the collect plan"], marks=pytest.mark.slow),
     ],
 )  # fmt: skip
 def test_a_manifest_that_disagrees_with_its_plan_does_not_load(small_data, tmp_path, what,

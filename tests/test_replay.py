@@ -37,13 +37,16 @@ def test_which_test_picks_the_stages_row_or_a_set_of_its_own():
     [
         (dict(seed=1, test=3), "--seed and --test conflict"),
         (dict(run=0), "--run R needs --test K"),
-        (dict(test=20), "--test 20 is out of range: this agent's config runs tests 0 to 19"),
-        (dict(test=-1), "0 to 19"),
+        (dict(test=100), "--test 100 is out of range: this agent's config runs tests 0 to 99"),
+        (dict(test=-1), "0 to 99"),
         (dict(test=0, run=1), "--run 1 is out of range"),
     ],
 )
 def test_conflicting_or_out_of_range_flags_are_refused(flags, words):
+    """On the quick preset's 100 tests per object and task and its one run."""
     from symjax.cli_commands import _which_test
+
+    assert get_config("quick").plan.tests_per_object == 100
 
     with pytest.raises(ValueError, match=re.escape(words)):
         _which_test(_flags(**flags), get_config("quick"))
