@@ -97,6 +97,7 @@ def _outputs(cfg, agent, predict):
     }
 
 
+@pytest.mark.slow  # ~22 s; every agent command and test_shipped load through the fast path
 def test_fast_load_acts_as_eager_load(saved, tmp_path):
     import jax
 
