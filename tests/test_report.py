@@ -49,12 +49,14 @@ def test_success_interval_is_wilson_in_percent_over_pooled_tests():
 
 def test_do_nothing_scores_the_start_of_the_stages_own_tests(debug_cfg):
     from symjax.act.tasks import task1_tests, task2_tests
+    from symjax.sim.scene import build_scene
     from symjax.stages.do_nothing import do_nothing, main
 
-    r = do_nothing(debug_cfg, 0.025, runs=2, n=3)
+    cube = build_scene("cube")
+    r = do_nothing(debug_cfg, cube, runs=2, n=3)
     assert r["task1_errors_cm"].shape == r["task2_success"].shape == (2, 3)
     for run in range(2):  # run r draws test seed r, as run_tests does
-        t = task1_tests(debug_cfg, 3, run, 0.025)
+        t = task1_tests(debug_cfg, 3, run, cube.rest_z)
         want = 100 * np.linalg.norm(t.start - t.goal[:, :2], axis=1)
         assert r["task1_errors_cm"][run] == pytest.approx(want)
     # every Task 1 goal lies 25-45 cm from its start; no start is on top of its target

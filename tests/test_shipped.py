@@ -44,7 +44,7 @@ def test_every_shipped_agent_loads_and_plans(path):
     ep = res["episodes"]
     assert all(len(e.executed) > 0 for e in ep)  # something was planned and executed
     err = res["errors_cm"]
-    still = do_nothing(cfg, build_scene("cube").rest_z, 1, 2)["task1_errors_cm"][0]
+    still = do_nothing(cfg, build_scene("cube"), 1, 2)["task1_errors_cm"][0]
     assert np.isfinite(err).all()
     assert err.mean() < still.mean()  # the agent moved the cube towards its goals
 

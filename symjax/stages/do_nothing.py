@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from symjax.act.tasks import Tests, stacked, task1_tests, task2_tests
+from symjax.act.tasks import Tests, make_tests, stacked
 from symjax.config import Config
 from symjax.sim.objects import resolve_object
-from symjax.sim.scene import build_scene
+from symjax.sim.scene import Scene, build_scene
 from symjax.stages.stats import error_interval, success_interval, summary
 
 
@@ -20,14 +20,13 @@ def start_positions(tests: Tests, rest_z: float) -> np.ndarray:
     return np.concatenate([tests.start, np.full((len(tests.start), 1), rest_z)], axis=1)
 
 
-def do_nothing(
-    cfg: Config, rest_z: float, runs: int, n: int, half_extent: np.ndarray | None = None
-) -> dict:
-    """-> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool} of the object (resting
-    at rest_z, of half_extent as act.tasks.task2_tests takes it) that stays where runs x n tests
-    (seeds 0..runs-1, as `run_tests` draws them) start."""
-    t1 = [task1_tests(cfg, n, r, rest_z) for r in range(runs)]
-    t2 = [task2_tests(cfg, n, r, rest_z, half_extent) for r in range(runs)]
+def do_nothing(cfg: Config, scene: Scene, runs: int, n: int) -> dict:
+    """-> {"task1_errors_cm": [runs, n], "task2_success": [runs, n] bool} of the object of
+    `scene` staying where runs x n tests (seeds 0..runs-1, drawn as `run_tests` draws them for
+    this object) start."""
+    rest_z = scene.rest_z
+    t1 = [make_tests(cfg, 1, n, r, scene) for r in range(runs)]
+    t2 = [make_tests(cfg, 2, n, r, scene) for r in range(runs)]
     return {
         "task1_errors_cm": np.stack(
             [100 * np.linalg.norm(start_positions(t, rest_z) - t.goal, axis=1) for t in t1]
@@ -43,9 +42,7 @@ def main(cfg: Config, objects) -> dict:
     per_test: dict = {"task1": {}, "task2": {}}
     for obj in objects:
         name = resolve_object(obj).name
-        scene = build_scene(obj)
-        n, runs = cfg.plan.tests_per_object, cfg.plan.runs
-        r = do_nothing(cfg, scene.rest_z, runs, n, scene.half_extent)
+        r = do_nothing(cfg, build_scene(obj), cfg.plan.runs, cfg.plan.tests_per_object)
         e, s = r["task1_errors_cm"], r["task2_success"]
         res["task1_error_cm"][name] = summary(e.mean(axis=1)) | error_interval(e)
         res["task2_success_pct"][name] = summary(100.0 * s.mean(axis=1)) | success_interval(s)
