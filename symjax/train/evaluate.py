@@ -96,10 +96,10 @@ def stage1_codes(za: np.ndarray, prim: np.ndarray, s_a: int, k: int) -> dict:
 
 
 def layout_floor_cm(
-    cells_fit: np.ndarray, effects_fit: np.ndarray, cells: np.ndarray, effects: np.ndarray
+    cells_fit: np.ndarray, effects_fit: np.ndarray, cells_eval: np.ndarray, effects: np.ndarray
 ) -> tuple[np.ndarray, float]:
     """The error (cm, L1 over xyz, mean over time) [N] of predicting each row's position effect
-    [N, T, 3] by the mean effect of the fitting rows in its symbol cell (cells [N] and
+    [N, T, 3] by the mean effect of the fitting rows in its symbol cell (cells_eval [N] and
     cells_fit [M]: one integer per (z_o, z_a)): the best any decoder that sees only the symbols
     can do under this layout, up to the mean's being the L2 and not the L1 optimum. A cell no
     fitting row holds is predicted by the mean of all fitting rows; returns also the share of
@@ -108,8 +108,8 @@ def layout_floor_cm(
     sums = np.zeros((len(keys),) + effects_fit.shape[1:])
     np.add.at(sums, inv, effects_fit)
     means = sums / np.bincount(inv, minlength=len(keys))[:, None, None]
-    pos = np.searchsorted(keys, cells).clip(0, len(keys) - 1)
-    seen = keys[pos] == cells
+    pos = np.searchsorted(keys, cells_eval).clip(0, len(keys) - 1)
+    seen = keys[pos] == cells_eval
     pred = np.where(seen[:, None, None], means[pos], effects_fit.mean(0))
     return 100 * np.abs(pred - effects).sum(-1).mean(-1), float(1 - seen.mean())
 
@@ -170,9 +170,9 @@ def seed_report(
     object symbol of each object (majority) and how many are distinct; action codes in use per
     primitive; the stage-1 codes and whether the bottleneck collapsed there; for objects that
     share an object symbol, how far their recorded effects differ (`shared_symbol_gaps`, over
-    every interaction of the dataset). With fit (the
-    training rows): the layout floor (`layout_floor_cm`, cells fitted on those rows) overall and
-    per object, and the share of rows idx in cells no training row holds."""
+    every interaction of the dataset). With fit (the training rows): the layout floor
+    (`layout_floor_cm`, cells fitted on those rows) overall and per object, and the share of
+    rows idx in cells no training row holds."""
     pred, zo, za = tr.predict(ds.arrays["depth"][idx], ds.arrays["actions"][idx])
     if fit is not None:
         _, zo_fit, za_fit = tr.predict(ds.arrays["depth"][fit], ds.arrays["actions"][fit])
@@ -180,6 +180,8 @@ def seed_report(
     obj, prim = ds.arrays["object"][idx], ds.arrays["primitive"][idx]
     s_a = tr.cfg.model.s_a
     k = tr.cfg.train.stage1_action_bits
+    by_object = lambda v: {n: float(v[obj == j].mean()) for j, n in enumerate(ds.objects)  # noqa: E731
+                           if (obj == j).any()}  # fmt: skip
     out = []
     for s, seed in enumerate(tr.seeds):
         l1 = 100 * np.abs(pred[s][..., :3] - target[..., :3]).sum(-1).mean(-1)  # [N] cm
@@ -194,11 +196,7 @@ def seed_report(
                 "seed": int(seed),
                 "effect_error_cm": float(l1.mean()),
                 "effect_mae_cm": float(l1.mean() / 3),
-                "error_by_object_cm": {
-                    n: float(l1[obj == j].mean())
-                    for j, n in enumerate(ds.objects)
-                    if (obj == j).any()
-                },
+                "error_by_object_cm": by_object(l1),
                 "error_by_primitive_cm": {
                     n: float(l1[prim == p].mean())
                     for p, n in enumerate(PRIMITIVES)
@@ -208,25 +206,19 @@ def seed_report(
                 "distinct_object_symbols": len(set(objects.values())),
                 "action_codes_per_primitive": codes_in_use(za_s, prim, 2**s_a),
                 "stage1": stage1_codes(za_s, prim, s_a, k),
+                # every interaction's recorded effects (not only rows idx) tell behaviours apart
+                "shared_object_symbols": shared_symbol_gaps(objects, ds, np.arange(ds.n)),
             }
         )
-        # the recorded effects of every interaction (not only rows idx) tell the behaviours apart
-        out[-1]["shared_object_symbols"] = shared_symbol_gaps(objects, ds, np.arange(ds.n))
         if fit is not None:
-            cell = lambda o, a: np.asarray(bits_to_int(o)) * 2**s_a + np.asarray(bits_to_int(a))  # noqa: E731
+            fit_cells = (np.asarray(bits_to_int(zo_fit[s])) * 2**s_a
+                         + np.asarray(bits_to_int(za_fit[s])))  # fmt: skip
             floor, unseen = layout_floor_cm(
-                cell(zo_fit[s], za_fit[s]),
-                ds.arrays["effects"][fit][..., :3],
-                cell(zo[s], za[s]),
-                target[..., :3],
+                fit_cells, ds.arrays["effects"][fit][..., :3], zo_s * 2**s_a + za_s, target[..., :3]
             )
             out[-1] |= {
                 "layout_floor_cm": float(floor.mean()),
-                "layout_floor_by_object_cm": {
-                    n: float(floor[obj == j].mean())
-                    for j, n in enumerate(ds.objects)
-                    if (obj == j).any()
-                },
+                "layout_floor_by_object_cm": by_object(floor),
                 "layout_unseen_cells": unseen,
             }
     return out
