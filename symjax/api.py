@@ -9,7 +9,6 @@ novel object. The same calls as `symjax plan` and `symjax fewshot` (docs/api.md)
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from symjax.act.agent_meta import AgentError
 from symjax.config import Config, from_dict
+from symjax.io import read_json
 from symjax.sim.objects import resolve_object
 
 # symjax.api loads no JAX (`symjax.run_test` is importable without it: tests/test_api.py), so
@@ -115,7 +115,7 @@ def load(path: str | Path = "results/quick/plan/agent") -> LoadedAgent:
     cfg = getattr(agent, "config", None)
     if cfg is None:  # an Agent that does not carry its config: agent.json records it
         try:
-            cfg = from_dict(json.loads((path / "agent.json").read_text())["config"])
+            cfg = from_dict(read_json(path / "agent.json")["config"])
         except (OSError, ValueError, KeyError) as exc:
             raise AgentError(f"{path}/agent.json records no readable config ({exc})") from None
     return LoadedAgent(agent, cfg, path)

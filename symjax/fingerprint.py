@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from symjax.config import Config, differences, with_defaults
-from symjax.io import write_json
+from symjax.io import read_json, write_json
 
 NAME = "fingerprint.json"
 # fields that choose what to run or how often to save, not what a result is
@@ -41,10 +41,7 @@ def check(out: str | Path, fp: dict, write: bool = True) -> None:
     out = Path(out)
     path = out / NAME
     if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise FingerprintError(f"{path}: unreadable ({exc}); remove the run folder") from None
+        old = read_json(path, fix=f"remove the run folder {out} and train it again")
         conf = with_defaults(old.get("config", {}))  # fields added since: at their defaults
         diff = [f for f in differences(conf, fp["config"]) if f not in _FREE]
         if diff:

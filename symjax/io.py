@@ -1,7 +1,9 @@
-"""Atomic file writes and JSON in and out: a half-written file never replaces a good one."""
+"""Atomic file writes, JSON in and out, sha256 of files: a half-written file never replaces a
+good one, and a damaged one is named when read."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -10,6 +12,14 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+
+# what a damaged file the project wrote (config.json, stages.json, results.json) asks for
+REDO = "delete it and run the same command again (the stage that writes it runs again)"
+
+
+class DamagedFile(ValueError):
+    """A file the project wrote that cannot be trusted (not JSON, half-written, changed since it
+    was written); the message names the file and says what to do."""
 
 
 def _fsync_dir(path: Path) -> None:
@@ -74,9 +84,9 @@ def write_jsonl(path: str | Path, rows: list) -> Path:
     return atomic_write(path, lambda f: f.write(data))
 
 
-def read_jsonl(path: str | Path) -> list:
-    """The rows of a JSON-lines file, blank lines skipped (ValueError naming the file and line
-    when one is no JSON)."""
+def read_jsonl(path: str | Path, fix: str = REDO) -> list:
+    """The rows of a JSON-lines file, blank lines skipped (DamagedFile naming the file and line,
+    and `fix`, when one is no JSON)."""
     out = []
     for i, line in enumerate(Path(path).read_text().splitlines(), 1):
         if not line.strip():
@@ -84,11 +94,44 @@ def read_jsonl(path: str | Path) -> list:
         try:
             out.append(json.loads(line))
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}:{i} is not a JSON record ({exc.msg})") from None
+            raise DamagedFile(
+                f"{path}:{i} is not a JSON record ({exc.msg}; damaged or half-written): {fix}"
+            ) from None
     return out
 
 
-def read_json(path: str | Path, missing: Any = None) -> Any:
-    """The JSON at path; `missing` when there is no file."""
+def read_json(path: str | Path, missing: Any = None, fix: str = REDO) -> Any:
+    """The JSON at path; `missing` when there is no file. DamagedFile (naming the file, and `fix`)
+    when it is not JSON (the one JSON loader of the files the project writes)."""
     path = Path(path)
-    return json.loads(path.read_text()) if path.exists() else missing
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return missing
+    except UnicodeDecodeError:
+        raise DamagedFile(f"{path} is not text (damaged): {fix}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DamagedFile(
+            f"{path} is not valid JSON ({exc.msg}, line {exc.lineno}; damaged or half-written): "
+            f"{fix}"
+        ) from None
+
+
+def sha256(path: str | Path) -> str:
+    """The hex sha256 of a file's bytes (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def check_sha256(path: str | Path, want: str | None, fix: str) -> None:
+    """DamagedFile naming `path` and `fix` unless the file exists and its sha256 is `want`."""
+    path = Path(path)
+    if not path.is_file():
+        raise DamagedFile(f"{path} is missing: {fix}")
+    if sha256(path) != want:
+        raise DamagedFile(f"{path} does not match the sha256 recorded when it was written: {fix}")

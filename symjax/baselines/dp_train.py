@@ -10,7 +10,6 @@ training rows and is validated on windows of the validation rows.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from symjax.baselines.dp_schedule import add_noise, alphas_cumprod, ema_decay, e
 from symjax.baselines.dp_windows import gather_windows, lowdim_size, window_indices
 from symjax.config import Config, DiffusionConfig, with_defaults
 from symjax.data.dataset import Dataset
-from symjax.io import write_json
+from symjax.io import read_json, write_json
 from symjax.models.crop import crop_depth
 from symjax.models.diffusion import DiffusionPolicyNet
 from symjax.train.data import make_splits
@@ -158,7 +157,7 @@ def param_counts(params) -> dict[str, int]:
 def _check_resumable(out: Path, cfg: Config) -> None:
     f = out / "config.json"
     if f.exists() and (out / "ckpt").exists():
-        old = json.loads(f.read_text()).get("dp")
+        old = read_json(f).get("dp")
         if old is not None and with_defaults({"dp": old})["dp"] != cfg.to_dict()["dp"]:
             raise TrainingError(
                 f"{out}: holds a diffusion policy trained with another dp config; "

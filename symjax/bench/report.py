@@ -10,7 +10,7 @@ from pathlib import Path
 
 from symjax.bench.collect import bench_collect, bench_dataset, machine_name
 from symjax.config import Config
-from symjax.io import write_json
+from symjax.io import read_json, write_json
 
 SECTIONS = ("collect", "train", "plan", "eval", "all")
 EVAL_AGENT = "results/quick/plan/agent"  # the shipped agent: what `bench eval` times by default
@@ -210,7 +210,7 @@ def run_bench(
     machine = machine or machine_name()
     gpu = resolve_backend("auto") == "mjx"
     path = out / f"{machine}.json"
-    res = json.loads(path.read_text()) if path.exists() else {}
+    res = read_json(path, {})
     res |= {
         "machine": machine,
         "platform": platform.platform(),
