@@ -11,10 +11,13 @@ from typing import Any
 
 import jax
 import numpy as np
-import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
+from symjax.io import DamagedFile, atomic_write
+from symjax.train.checkpoints import Checkpoints
 from symjax.train.ckpt import restore, saved_tree
+
+__all__ = ["Checkpoints", "Epoch", "Run", "TrainingError", "resume", "train_epochs"]
 
 
 class TrainingError(RuntimeError):
@@ -67,39 +70,25 @@ def resolve_epoch_mode(mode: str) -> str:
 
 def truncate_metrics(path: Path, epoch: int) -> None:
     """Drop the lines of metrics.jsonl past `epoch`, the checkpoint being resumed from, so that
-    the file holds each epoch once."""
-    if path.exists():
-        keep = [s for s in path.read_text().splitlines() if json.loads(s)["epoch"] <= epoch]
-        path.write_text("".join(s + "\n" for s in keep))
-
-
-class Checkpoints:
-    """One orbax CheckpointManager (the latest step only) per folder of a run."""
-
-    def __init__(self, run: Run):
-        opts = ocp.CheckpointManagerOptions(max_to_keep=1)
-        self.dirs = tuple(Path(d).resolve() for d in run.checkpoints)
-        self.managers = [ocp.CheckpointManager(d, options=opts) for d in self.dirs]
-
-    def latest(self) -> int | None:
-        """The epoch of the newest training-state checkpoint, or None."""
-        return self.managers[0].latest_step()
-
-    def save(self, epoch: int, state: dict, extra: tuple = ()) -> None:
-        """state (with `epoch`) into the first folder, the trees of `extra` into the others."""
-        first, *others = self.managers
-        first.save(epoch, args=ocp.args.StandardSave({**state, "epoch": epoch}))
-        for mgr, tree in zip(others, extra, strict=True):
-            mgr.save(epoch, args=ocp.args.StandardSave(tree), force=True)
-        for mgr in self.managers:
-            mgr.wait_until_finished()
-
-    def describe(self) -> str:
-        """Where a failed run can go on from: the last checkpoint that exists, or none."""
-        last = self.latest()
-        if last is None:
-            return f"no checkpoint was written in {self.dirs[0]}"
-        return f"the last checkpoint, after epoch {last}, is kept in {self.dirs[0]}"
+    the file holds each epoch once. A half-written last line (a kill while it was written) is
+    past that checkpoint and goes too; a broken line before it is refused (DamagedFile)."""
+    if not path.exists():
+        return
+    lines = [s for s in path.read_text().splitlines() if s.strip()]
+    keep = []
+    for i, line in enumerate(lines, 1):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            if i == len(lines):
+                break
+            raise DamagedFile(
+                f"{path}:{i} is not a JSON record (damaged): delete that line and run the same "
+                "command again"
+            ) from None
+        if row["epoch"] <= epoch:
+            keep.append(line)
+    atomic_write(path, lambda f: f.write("".join(s + "\n" for s in keep).encode()))
 
 
 def resume(run: Run, ckpts: Checkpoints, template: dict, optional: tuple[str, ...] = ()):
