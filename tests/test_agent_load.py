@@ -102,13 +102,16 @@ def test_fast_load_acts_as_eager_load(saved, tmp_path):
     import jax
 
     from symjax.act.agent import STATE_FILES, load_agent
+    from symjax.act.agent_meta import seal
+    from symjax.io import read_json, write_json
     from symjax.train.inference import make_predict_fn
 
     cfg, path = saved
-    old = tmp_path / "old_folder"  # a folder saved before the non-Param state was stored
+    old = tmp_path / "old_folder"  # a folder saved without the non-Param state
     shutil.copytree(path, old)
     for name in STATE_FILES:
         (old / name).unlink()
+    write_json(old / "agent.json", seal(read_json(old / "agent.json"), old))
     ref = _eager_load(path)
     agents = {"stored state": load_agent(path, cfg), "rebuilt state": load_agent(old, cfg)}
     for agent in agents.values():

@@ -19,8 +19,8 @@ from jax.extend.core import Var
 from symjax.act.agent_meta import AGENT_FORMAT as AGENT_FORMAT
 from symjax.act.agent_meta import AgentError as AgentError
 from symjax.act.agent_meta import read_agent_config as read_agent_config
-from symjax.act.agent_meta import read_agent_meta
-from symjax.config import Config, differences, from_dict
+from symjax.act.agent_meta import read_agent_meta, seal, verify_files
+from symjax.config import Config, differences
 from symjax.data.dataset import Dataset, load_dataset
 from symjax.io import write_json
 from symjax.library import EffectLibrary, library_from_symbols
@@ -117,10 +117,10 @@ def training_symbols(trained: Trained, ds: Dataset, rows: np.ndarray, seed_index
 
 def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
     """The agent as a folder: agent.json (format, config, seed, seen objects' symbols, the
-    normalisation statistics), library.npz, effect_spread.npz (when known), effect_net.npz (the
-    one seed's network parameters) and cnmp.npz (the controller's), and the networks'
-    non-trained state (fixed encodings) in effect_state.npz / cnmp_state.npz, all without
-    pickle. -> the folder."""
+    normalisation statistics, the sha256 of every other file and of itself), library.npz,
+    effect_spread.npz (when known), effect_net.npz (the one seed's network parameters) and
+    cnmp.npz (the controller's), and the networks' non-trained state (fixed encodings) in
+    effect_state.npz / cnmp_state.npz, all without pickle. -> the folder."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tr, ctl = agent.trained, agent.controller
@@ -152,7 +152,7 @@ def save_agent(agent: Agent, cfg: Config, out: str | Path) -> Path:
         "effect_norm": tr.norm.to_dict(),
         "cnmp_norm": ctl.norm.to_dict(),
     }
-    write_json(out / "agent.json", meta)
+    write_json(out / "agent.json", seal(meta, out))  # last: it records the files' sha256
     return out
 
 
@@ -165,7 +165,8 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
     under the same model, training and CNMP settings (AgentError names the first that differs)."""
     path = Path(path)
     meta = read_agent_meta(path)
-    made = from_dict(meta["config"])
+    verify_files(path, meta)  # before any of them is read
+    made = read_agent_config(path)
     if cfg is not None:
         diff = [
             d
