@@ -11,13 +11,16 @@ from symjax.data.dataset import DatasetError, DatasetWriter, load_dataset, load_
 
 T, K = 5, 4
 OBJECTS = ["ball", "cube", "block_x"]
+# the collect plan of `write`: [shard index, object, rows]; `rows(n, seed)` is of OBJECTS[seed % 3]
+PLAN = [[0, "ball", 3], [1, "cube", 4]]
 
 
-def base(**config) -> dict:
+def base(plan=PLAN, **config) -> dict:
     return {
         "config": {"preset": "debug", "seed": 0, "sizes": (1, 2), **config},
         "backend": "cpu",
         "objects": OBJECTS,
+        "plan": plan,
         "T": T,
         "K": K,
         "software": {"numpy": np.__version__},
@@ -33,15 +36,15 @@ def rows(n: int, seed: int) -> dict[str, np.ndarray]:
         "effects": f32(n, T, 7),
         "positions": f32(n, T, 3),
         "init_pos": f32(n, 3),
-        "object": rng.integers(0, len(OBJECTS), n).astype(np.int32),
+        "object": np.full(n, seed % len(OBJECTS), np.int32),
         "primitive": rng.integers(0, 3, n).astype(np.int32),
         "params": f32(n, K),
         "seed": rng.integers(0, 2**40, n).astype(np.int64),
     }
 
 
-def write(tmp_path, finalize: bool = True) -> list[dict[str, np.ndarray]]:
-    w = DatasetWriter(tmp_path, base())
+def write(tmp_path, finalize: bool = True, plan=PLAN) -> list[dict[str, np.ndarray]]:
+    w = DatasetWriter(tmp_path, base(plan))
     shards = [rows(3, 0), rows(4, 1)]
     for i, a in enumerate(shards):
         w.write_shard(i, a)
@@ -65,7 +68,7 @@ def test_round_trip(tmp_path):
 
 
 def test_shards_sorted_and_float64_cast(tmp_path):
-    w = DatasetWriter(tmp_path, base())
+    w = DatasetWriter(tmp_path, base([[0, "cube", 2], [2, "ball", 2]]))
     a = rows(2, 3)
     a["depth"] = a["depth"].astype(np.float64)
     a["object"] = a["object"].astype(np.int64)
@@ -78,9 +81,10 @@ def test_shards_sorted_and_float64_cast(tmp_path):
 
 
 def test_resume_keeps_done_shards(tmp_path):
-    write(tmp_path, finalize=False)
+    plan = [*PLAN, [2, "block_x", 2]]
+    write(tmp_path, finalize=False, plan=plan)
     before = (tmp_path / shard_name(0)).read_bytes()
-    w = DatasetWriter(tmp_path, base())
+    w = DatasetWriter(tmp_path, base(plan))
     assert w.done() == {0, 1}
     assert (tmp_path / shard_name(0)).read_bytes() == before
     w.write_shard(2, rows(2, 5))
@@ -196,7 +200,7 @@ def test_incomplete_refused(tmp_path):
 def test_object_index_out_of_range(tmp_path):
     write(tmp_path)
     m = json.loads((tmp_path / "manifest.json").read_text())
-    m["objects"] = ["ball"]
+    m["objects"], m["plan"] = ["ball"], [[0, "ball", 3], [1, "ball", 4]]
     (tmp_path / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(DatasetError, match="'object'"):
         load_dataset(tmp_path)

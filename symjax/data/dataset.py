@@ -132,7 +132,7 @@ class DatasetWriter:
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._path = self.out_dir / MANIFEST
-        for key in ("config", "objects", "T", "K"):
+        for key in ("config", "objects", "plan", "T", "K"):
             if key not in manifest_base:
                 raise DatasetError(f"{self._path}: manifest_base lacks required key '{key}'")
         base = _jsonable(dict(manifest_base), str(self._path))
@@ -238,7 +238,26 @@ def read_manifest(path: str | os.PathLike) -> dict:
         )
     if not isinstance(m.get("shards"), list):
         raise DatasetError(f"{path}: manifest has no 'shards' list")
+    for i, e in enumerate(m["shards"]):
+        if not _entry_ok(e):
+            raise DatasetError(
+                f"{path}: shard entry {i} is not {{'file', int 'index', int 'rows', 'sha256'}} "
+                f"(a damaged manifest): delete {path.parent} and run collect again"
+            )
     return m
+
+
+def _entry_ok(e: Any) -> bool:
+    def whole(x: Any) -> bool:
+        return type(x) is int and x >= 0
+
+    return (
+        isinstance(e, dict)
+        and whole(e.get("index"))
+        and whole(e.get("rows"))
+        and isinstance(e.get("file"), str)
+        and isinstance(e.get("sha256"), str)
+    )
 
 
 def load_shard(
@@ -293,10 +312,14 @@ class Dataset:
 
 
 def _check_plan(m: dict, entries: list, where: Path, complete: bool) -> dict[int, tuple]:
-    """The manifest's collect plan (if it has one) as {index: (object name, rows)}; the shard
-    list must be the plan's (all of it when the dataset must be complete)."""
+    """The manifest's collect plan as {index: (object name, rows)}; the shard list must be the
+    plan's (all of it when the dataset must be complete). Every dataset has one: a manifest
+    without it is refused, not loaded unchecked."""
     if "plan" not in m:
-        return {}
+        raise DatasetError(
+            f"{where}: the manifest has no collect 'plan' (damaged, or not written by collect), so "
+            f"its shard list cannot be checked: delete {where.parent} and run collect again"
+        )
     try:
         planned = {int(i): (str(name), int(rows)) for i, name, rows in m["plan"]}
     except (TypeError, ValueError):
