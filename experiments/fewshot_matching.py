@@ -17,6 +17,7 @@ import json
 import numpy as np
 
 from symjax.act.agent import SPREAD_FILE, load_agent, training_symbols
+from symjax.act.agent_meta import read_agent_meta, seal
 from symjax.data.dataset import load_dataset
 from symjax.fewshot import (
     MODALITIES,
@@ -25,6 +26,7 @@ from symjax.fewshot import (
     nearest_with_symbol,
     replay_errors,
 )
+from symjax.io import write_json
 from symjax.library import support_counts
 from symjax.spread import save_spread
 from symjax.train.data import make_splits
@@ -56,6 +58,8 @@ def main() -> None:
         raise SystemExit("the dataset's training rows do not give the agent's symbols")
     if args.save:
         save_spread(f"{args.agent}/{SPREAD_FILE}", spread)
+        # agent.json records the sha256 of the folder's files: the new one's too
+        write_json(f"{args.agent}/agent.json", seal(read_agent_meta(args.agent), args.agent))
     seen = agent.seen_symbols
     cands = sorted(set(seen.values()))
     rules = {"mse": None, "nll": spread, "nll_modality": per_modality(spread)}
