@@ -15,6 +15,10 @@ import numpy as np
 
 # what a damaged file the project wrote (config.json, stages.json, results.json) asks for
 REDO = "delete it and run the same command again (the stage that writes it runs again)"
+# what a broken line of a training log (metrics.jsonl) asks for
+LOG_FIX = (
+    "delete that line, or run the training command again (a resume drops a half-written last line)"
+)
 
 
 class DamagedFile(ValueError):

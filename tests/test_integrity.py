@@ -123,6 +123,16 @@ def test_a_half_written_metrics_line_is_dropped_on_resume_and_one_before_it_refu
         _train(_run(tmp_path))
 
 
+def test_the_report_names_a_half_written_metrics_line_and_how_to_mend_it(tmp_path):
+    from symjax.stages.figures import find_metrics
+
+    log = tmp_path / "train" / "ours" / "metrics.jsonl"
+    log.parent.mkdir(parents=True)
+    log.write_text('{"epoch": 1, "train_loss": 0.5}\n{"epoch": 2, "tr')
+    with pytest.raises(DamagedFile, match=r"ours/metrics.jsonl:2 is not a JSON record .*a resume"):
+        find_metrics(tmp_path)
+
+
 # ---- agent folders ------------------------------------------------------------------------------
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from symjax.io import read_jsonl
+from symjax.io import LOG_FIX, read_jsonl
 
 CURVES = (
     ("train_loss", "train (mean over the epoch)"),
@@ -15,7 +15,7 @@ CURVES = (
 
 def read_metrics(path: str | Path) -> list[dict]:
     """The rows of a metrics.jsonl, one per epoch."""
-    return read_jsonl(path)
+    return read_jsonl(path, LOG_FIX)
 
 
 def plot_learning_curve(metrics: str | Path, png: str | Path, title: str = "") -> Path:

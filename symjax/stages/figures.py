@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symjax.io import read_jsonl
+from symjax.io import LOG_FIX, read_jsonl
 from symjax.stages import paper
 
 # (key, label, colour, hatch): the bars of each object in the planning chart, in order
@@ -140,7 +140,7 @@ def find_metrics(out: Path) -> dict[str, list[tuple[str, list[dict]]]]:
     found: dict = {}
     for sub in ("train", "plan", "baseline", "ablation"):
         for path in sorted((out / sub).rglob("metrics.jsonl")):
-            rows = read_jsonl(path)
+            rows = read_jsonl(path, LOG_FIX)
             if rows:
                 label = str(path.parent.relative_to(out))
                 found.setdefault(model_kind(rows), []).append((label, rows))
