@@ -132,12 +132,22 @@ def test_spread_round_trips_through_the_agent_folder(saved, tmp_path):
     # saved again without a spread: the file goes, not left to the next agent
     save_agent(back.__class__(**{**vars(back), "spread": None}), cfg, out)
     assert not (out / SPREAD_FILE).exists()
-    for bad in (spread[:1], -spread):
-        from symjax.spread import save_spread
+    from symjax.act.agent_meta import read_agent_meta, seal
+    from symjax.io import write_json
+    from symjax.spread import save_spread
 
+    def recorded():  # agent.json records the file as its writer would: the loader's checks run
+        write_json(out / "agent.json", seal(read_agent_meta(out), out))
+
+    save_spread(out / SPREAD_FILE, spread)
+    with pytest.raises(AgentError, match=f"{SPREAD_FILE} is not recorded"):  # not this agent's
+        load_agent(out, cfg)
+    for bad in (spread[:1], -spread):
         save_spread(out / SPREAD_FILE, bad)
+        recorded()
         with pytest.raises(AgentError, match="spread"):
             load_agent(out, cfg)
     (out / SPREAD_FILE).write_bytes(b"not a zip")
+    recorded()
     with pytest.raises(AgentError, match="corrupt"):
         load_agent(out, cfg)
