@@ -70,7 +70,7 @@ def test_stages_resume_and_refuse_other_configs(debug_cfg, tmp_path, capsys):
 
 
 def _results():
-    s = {"mean": 4.0, "std": 0.5, "runs": [3.5, 4.5]}
+    s = {"mean": 4.0, "std": 0.7071067811865476, "runs": [3.5, 4.5]}
     return {
         "schema_version": 1,
         "preset": "debug",

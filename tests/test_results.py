@@ -71,7 +71,7 @@ def test_table_problems_name_broken_entries():
     bad["task2_success_pct"]["cube"]["ours"]["runs"] = "x"
     bad["task2_success_pct"]["ball"] = ["no", "section"]
     out = table_problems("", bad, ("ours",))
-    assert any("task1_error_cm.cube.ours: non-finite" in p for p in out)
+    assert "task1_error_cm.cube.ours.mean = True is no finite number" in out
     assert any("task2_success_pct.cube.ours.runs" in p for p in out)
     assert any("task2_success_pct.ball: expected {method: summary}" in p for p in out)
     assert table_problems("", good, ("visual",)) == [

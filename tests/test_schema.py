@@ -36,7 +36,7 @@ def _seed(seed: int, err: float) -> dict:
 
 
 def _table_one() -> TableOne:
-    s = {"mean": 4.0, "std": 0.5, "runs": [3.5, 4.5]}
+    s = {"mean": 4.0, "std": 0.7071067811865476, "runs": [3.5, 4.5]}
     return TableOne(
         preset="debug",
         effect_error_cm={"ours": s, "single_stage": s},

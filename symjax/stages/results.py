@@ -123,12 +123,22 @@ def _finite(vals) -> bool:
     )
 
 
+def _count(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _close(a: float, b: float) -> bool:
+    """Equal up to float rounding: JSON keeps 17 digits, the stages compute in float64 (some
+    from float32 values)."""
+    return math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-9)
+
+
 def _interval_problems(where: str, d: dict, bounded: bool, hi: float) -> list[str]:
     """The optional n, ci95 and empty_plans of a summary: a count, an interval around the mean
     (inside [0, hi] when `bounded`, as a Wilson interval is), a count of at most n tests."""
     out = []
     n = d.get("n")
-    if "n" in d and not (isinstance(n, int) and n >= 1):
+    if "n" in d and not (_count(n) and n >= 1):
         out.append(f"{where}.n = {n!r} is no test count")
     if "ci95" in d:
         ci = d["ci95"]
@@ -141,23 +151,38 @@ def _interval_problems(where: str, d: dict, bounded: bool, hi: float) -> list[st
             out.append(f"{where}.ci95 = {ci} outside [0, {hi}]")
     if "empty_plans" in d:
         k = d["empty_plans"]
-        if not (isinstance(k, int) and 0 <= k <= (n if isinstance(n, int) else k)):
+        if not (_count(k) and 0 <= k <= (n if _count(n) else k)):
             out.append(f"{where}.empty_plans = {k!r} is no count of at most n = {n} tests")
     return out
 
 
 def summary_problems(where: str, d, lo: float, hi: float, bounded: bool = False) -> list[str]:
-    """{mean, std, runs} with values in [lo, hi], plus the optional interval keys."""
+    """{mean, std, runs}: numbers first, then the mean and std those of the runs (std over runs,
+    ddof 1; 0 for one run, as stats.summary), then values in [lo, hi], then the optional
+    interval keys."""
     if not isinstance(d, dict) or not {"mean", "std", "runs"} <= set(d):
         return [f"{where}: expected {{mean, std, runs}}, got {d!r}"]
-    if not isinstance(d["runs"], list):
-        return [f"{where}.runs = {d['runs']!r} is no list"]
-    vals = [d["mean"], d["std"], *d["runs"]]
-    if not _finite(vals):
-        return [f"{where}: non-finite values {vals}"]
-    bad = [v for v in [d["mean"], *d["runs"]] if not lo <= v <= hi]
+    runs = d["runs"]
+    if not isinstance(runs, list) or not runs:
+        return [f"{where}.runs = {runs!r} is no list of run values"]
+    out = [f"{where}.{k} = {d[k]!r} is no finite number" for k in ("mean", "std")
+           if not _finite([d[k]])]  # fmt: skip
+    if not _finite(runs):
+        out.append(f"{where}.runs = {runs!r} holds values that are no finite numbers")
+    if out:
+        return out
+    mean = math.fsum(runs) / len(runs)
+    if not _close(d["mean"], mean):
+        out.append(f"{where}.mean = {d['mean']!r} is not the mean of its runs {runs} ({mean:.6g})")
+    std = float(np.std(runs, ddof=1)) if len(runs) > 1 else 0.0
+    if d["std"] < 0:
+        out.append(f"{where}: negative std")
+    elif not _close(d["std"], std):
+        out.append(f"{where}.std = {d['std']!r} is not the spread of its runs {runs} ({std:.6g})")
+    if out:
+        return out
+    bad = [v for v in [d["mean"], *runs] if not lo <= v <= hi]
     out = [f"{where}: {bad} outside [{lo}, {hi}]"] if bad else []
-    out += [f"{where}: negative std"] if d["std"] < 0 else []
     return out + _interval_problems(where, d, bounded, hi)
 
 
