@@ -14,6 +14,16 @@ import tyro
 from symjax.act.agent_meta import AgentError, read_agent_config
 from symjax.cli_args import build_parser
 from symjax.config import PRESETS, Config, get_config
+from symjax.failures import (
+    Interrupted,
+    environment_problem,
+    exit_code,
+    file_system_error,
+    finished,
+    held_back,
+    one_line,
+    raise_on_signals,
+)
 from symjax.io import write_json
 from symjax.lock import hold
 from symjax.validate import check_values
@@ -93,9 +103,32 @@ def _run(args: argparse.Namespace, cfg: Config, commands) -> int:
     return code or 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def _say(args: argparse.Namespace | None, kind: str, text: str) -> None:
+    command = f"symjax {args.command}" if args is not None else "symjax"
+    print(f"{command}: {kind}: {text}", file=sys.stderr)
+
+
+def _failure(args: argparse.Namespace, exc: Exception) -> int:
+    """The one line and exit status of a command that raised: 2 for the file system and for the
+    errors a user can fix (the commands' ERRORS), 3 for a bug."""
+    fs = file_system_error(exc)
+    commands = sys.modules.get("symjax.cli_commands")
+    if fs is not None or isinstance(exc, commands.ERRORS if commands else ValueError):
+        _say(args, "error", fs or one_line(exc))
+        return 2
+    if isinstance(exc, OSError):  # the file system, an errno the line above does not know
+        where = f": {exc.filename}" if exc.filename else ""
+        _say(args, "error", f"{exc.strerror or one_line(exc)}{where}")
+        return 2
+    _say(args, "internal error", f"{type(exc).__name__}: {one_line(exc)} "
+         "(SYMJAX_TRACEBACK=1 prints where)")  # fmt: skip
+    return 3
+
+
+def _main(argv: list[str] | None, seen: list) -> int:
     parser = build_parser(_preset_named(sys.argv[1:] if argv is None else argv))
     args, overrides = parser.parse_known_args(argv)
+    seen.append(args)
     bad = [o for o in overrides if o.startswith("--") and "." not in o.split("=")[0]]
     if bad:
         parser.error(f"unrecognised arguments: {' '.join(bad)}")
@@ -104,38 +137,39 @@ def main(argv: list[str] | None = None) -> int:
         if args.command != "check":
             check_values(cfg)
     except (AgentError, ValueError) as exc:
-        print(f"symjax {args.command}: error: {exc}", file=sys.stderr)
+        _say(args, "error", one_line(exc))
         return 2
-    # lazy: the commands import every stage (JAX, Flax, MuJoCo), which --help and a refused flag
-    # need not wait for
-    from symjax import cli_commands as commands
-    from symjax.sharding import use_compilation_cache
-
-    use_compilation_cache()
+    problem = environment_problem()  # before the imports that would fail on it
+    if problem is not None:
+        _say(args, "error", problem)
+        return 2
     try:
-        return _run(args, cfg, commands)
-    except commands.ERRORS as exc:
-        print(f"symjax {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # the file system: permissions, a full disk, a missing folder
-        where = f": {exc.filename}" if exc.filename else ""
-        print(f"symjax {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
-        return 2
-    except Exception as exc:  # a bug: one line, the traceback on request
+        # lazy: the commands import every stage (JAX, Flax, MuJoCo), which --help and a refused
+        # flag need not wait for
+        from symjax import cli_commands as commands
+        from symjax.sharding import use_compilation_cache
+
+        use_compilation_cache()
+        with held_back():
+            return _run(args, cfg, commands)
+    except Exception as exc:  # one line; a bug's traceback on request
         if os.environ.get("SYMJAX_TRACEBACK"):
             raise
-        print(
-            f"symjax {args.command}: internal error: {type(exc).__name__}: {exc} "
-            "(SYMJAX_TRACEBACK=1 prints where)",
-            file=sys.stderr,
-        )
-        return 3
-    except KeyboardInterrupt:
-        print(
-            f"symjax {args.command}: interrupted; run the same command again to resume",
-            file=sys.stderr,
-        )
-        return 130
+        return _failure(args, exc)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command; exit 0, 1 (check found problems), 2 (an error the user can fix), 3 (a
+    bug), 130 / 143 (SIGINT / SIGTERM) with one line saying what is done (docs/errors.md)."""
+    raise_on_signals()
+    seen: list = []  # the parsed flags, once parsed: the interrupt's line names their --out
+    try:
+        return _main(argv, seen)
+    except KeyboardInterrupt as exc:
+        args = seen[0] if seen else None
+        how = f"interrupted ({exc})" if isinstance(exc, Interrupted) else "interrupted (SIGINT)"
+        _say(args, how, finished(getattr(args, "command", None), getattr(args, "out", None)))
+        return exit_code(exc)
 
 
 if __name__ == "__main__":

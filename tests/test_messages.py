@@ -2,7 +2,14 @@
 file-system errors, a bad environment. Each ends with one line and the documented exit code."""
 
 import copy
+import errno
 import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -109,6 +116,7 @@ def test_check_never_fails_on_a_value_of_another_type():
                 check.acting_problems(edited)
 
 
+@pytest.mark.slow  # ~6 s: the console script loads every stage; check.main above is its logic
 def test_check_through_the_console_lists_problems(tmp_path):
     path = tmp_path / "results.json"
     path.write_text("[1, 2]")
@@ -118,3 +126,166 @@ def test_check_through_the_console_lists_problems(tmp_path):
         res.stderr == "results check: results: expected a JSON object {key: section}, got [1, 2]\n"
     )
     assert res.stdout == f"{path}: 1 problem(s)\n"
+
+
+# --- signals: the console script, stopped while a debug collect writes its dataset ----------
+
+
+def _collect_then(tmp_path, sig: int, ignore_sigint: bool = False):
+    """A debug collect as a subprocess, sent `sig` once its manifest is written -> (result, out).
+    ignore_sigint: started as a shell starts a background job, SIGINT ignored."""
+    import time
+
+    out = tmp_path / "data"
+    exe = Path(sys.executable).with_name("symjax")
+
+    def background() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    proc = subprocess.Popen(
+        [str(exe), "collect", "--preset", "debug", "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "JAX_PLATFORMS": "cpu"},
+        preexec_fn=background if ignore_sigint else None,
+    )  # fmt: skip
+    t0 = time.monotonic()
+    while not (out / "manifest.json").exists() and proc.poll() is None:
+        assert time.monotonic() - t0 < 120, "collect wrote no manifest"
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr), out
+
+
+@pytest.mark.parametrize(
+    "sig,code,ignored",
+    [(signal.SIGTERM, 143, False), (signal.SIGINT, 130, True),
+     pytest.param(signal.SIGINT, 130, False, marks=pytest.mark.slow)],
+)  # fmt: skip
+def test_a_signal_ends_the_command_saying_what_is_done(tmp_path, sig, code, ignored):
+    res, out = _collect_then(tmp_path, sig, ignored)
+    assert res.returncode == code, (res.returncode, res.stderr[-2000:])
+    name = signal.Signals(sig).name
+    assert re.fullmatch(
+        rf"symjax collect: interrupted \({name}\): \d+ of \d+ shards are written in {out}; "
+        r"run the same command again to resume\n",
+        res.stderr,
+    ), res.stderr
+
+
+# --- the environment: named, with what to set, before anything imports on it ----------------
+
+
+def _cli_env(**env) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("symjax")
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", **env}
+    cmd = [str(exe), "check", str(QUICK)]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+
+
+def test_a_bad_mujoco_gl_is_named_with_what_to_set():
+    res = _cli_env(MUJOCO_GL="bogus")
+    assert res.returncode == 2 and res.stderr == (
+        "symjax check: error: MUJOCO_GL=bogus is no OpenGL backend MuJoCo knows: set "
+        "MUJOCO_GL=egl (GPU) or osmesa (software), or unset it\n"
+    ), res.stderr
+
+
+@pytest.mark.parametrize("platform", [
+    "tpu",  # no machine of these tests has one
+    pytest.param("cuda", marks=pytest.mark.skipif(shutil.which("nvidia-smi") is not None,
+                                                  reason="a GPU machine starts cuda")),
+])  # fmt: skip
+def test_a_jax_platform_this_machine_lacks_is_named_with_what_to_set(platform):
+    """(JAX says AssertionError, no words, for cuda without its plugin.)"""
+    res = _cli_env(JAX_PLATFORMS=platform)
+    assert res.returncode == 2, res.stderr
+    assert len(res.stderr.splitlines()) == 1, res.stderr
+    assert res.stderr.startswith(f"symjax check: error: JAX_PLATFORMS={platform}: JAX cannot start")
+    assert res.stderr.endswith("; set JAX_PLATFORMS=cpu, or unset it to let JAX choose\n")
+
+
+# --- the file system: one line naming the path, also under orbax's wrapping ------------------
+
+# what orbax raised training into a full disk (tensorstore's text of the OS error)
+ORBAX_FULL = ValueError(
+    'RESOURCE_EXHAUSTED: Error writing local file "/runs/t/ours/ckpt/last/1.orbax-checkpoint-tmp/'
+    'default.orbax-checkpoint-tmp/_sharding": Failed writing: "/runs/t/ours/ckpt/last/1.orbax-'
+    'checkpoint-tmp/default.orbax-checkpoint-tmp/_sharding.__lock": Failed to write 18483 bytes '
+    "to file 6: No space left on device [os_error_code='28'] [tensorstore_spec='{\"driver\"}']"
+)
+
+
+def _wrapped(inner: Exception) -> Exception:
+    try:
+        try:
+            raise inner
+        except Exception as exc:
+            raise RuntimeError("save failed") from exc
+    except RuntimeError as outer:
+        return outer
+
+
+@pytest.mark.parametrize("exc,line", [
+    (OSError(errno.ENOSPC, "No space left on device", "/runs/d/shard-00003.npz"),
+     "No space left on device: /runs/d/shard-00003.npz (free space there or write elsewhere)"),
+    (_wrapped(OSError(errno.EROFS, "Read-only file system", "/mnt/ro/t")),
+     "Read-only file system: /mnt/ro/t (the file system is read-only: write elsewhere)"),
+    (PermissionError(errno.EACCES, "Permission denied", "/runs/x"),
+     "Permission denied: /runs/x (write elsewhere or change the folder's permissions)"),
+    (_wrapped(ORBAX_FULL),
+     "No space left on device: /runs/t/ours/ckpt/last/1 (free space there or write elsewhere)"),
+    (ValueError("train.lr must be > 0"), None),
+])  # fmt: skip
+def test_file_system_errors_are_told_apart_and_name_their_path(exc, line):
+    from symjax.failures import file_system_error
+
+    assert file_system_error(exc) == line
+
+
+def test_a_full_disk_under_orbax_is_one_line_through_the_console_entry(tmp_path, capsys,
+                                                                       monkeypatch):  # fmt: skip
+    """cli.main as the console script calls it, its train command raising what orbax raised
+    (the library's own logs of it held back)."""
+    import logging
+
+    from symjax import cli, cli_commands
+
+    def full_disk(args, cfg):
+        logging.getLogger("absl").error("_SignalingThread.run() raised an exception: ...")
+        raise _wrapped(ORBAX_FULL)
+
+    monkeypatch.setitem(cli_commands.COMMANDS, "train", full_disk)
+    monkeypatch.delenv("SYMJAX_TRACEBACK", raising=False)
+    code = cli.main(["train", "--preset", "debug", "--data", str(tmp_path / "d"), "--out",
+                     str(tmp_path / "t"), "--quiet"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert (code, err) == (2, "symjax train: error: No space left on device: /runs/t/ours/ckpt/"
+                              "last/1 (free space there or write elsewhere)\n")  # fmt: skip
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder anyway")
+def test_a_read_only_output_folder_is_one_line(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        res = symjax_cli("collect", "--preset", "debug", "--out", str(ro / "data"))
+    finally:
+        ro.chmod(0o700)
+    assert res.returncode == 2 and len(res.stderr.splitlines()) == 1, res.stderr
+    assert "Permission denied" in res.stderr and str(ro) in res.stderr
+
+
+def test_library_error_reports_are_held_back_only_when_the_command_fails(capsys):
+    import logging
+
+    from symjax.failures import held_back
+
+    with held_back():
+        logging.getLogger("absl").error("a retried write failed")
+    assert "a retried write failed" in capsys.readouterr().err  # it succeeded: shown after
+    with pytest.raises(OSError), held_back():
+        logging.getLogger("absl").error("the write failed")
+        raise OSError(errno.ENOSPC, "No space left on device")
+    assert capsys.readouterr().err == ""  # the command's own line tells it
