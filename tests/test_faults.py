@@ -230,3 +230,40 @@ def test_plan_refuses_a_missing_agent_and_one_made_under_other_settings(debug_ru
                      "--out", str(tmp_path / "p"), "--sim.workspace-x", "0.60", "0.61",
                      "--plan.bounds-x", "0.55", "0.65")  # fmt: skip
     refused(res, "other settings", "sim.workspace_x")
+
+
+@pytest.mark.slow  # ~15 s: three collects (test_recorded_backend_... keeps the rule)
+def test_collect_over_a_dataset_of_the_backend_auto_resolves_to_is_no_other_dataset(
+    tmp_path, debug_cfg
+):
+    """`symjax reproduce` records collect.backend resolved ("cpu"), `symjax collect` asks for
+    "auto"; on a machine where auto is cpu both are one dataset, also one recorded as "auto"."""
+    import dataclasses
+
+    from symjax.data.collect import collect
+
+    def with_backend(name: str):
+        c = dataclasses.replace(debug_cfg.collect, backend=name, per_object=1)
+        return dataclasses.replace(debug_cfg, collect=c)
+
+    out = tmp_path / "data"
+    first = collect(with_backend("cpu"), out, progress=False)
+    again = collect(with_backend("auto"), out, progress=False)  # nothing to collect: complete
+    assert again["config"] == first["config"] and again["shards"] == first["shards"]
+    assert first["config"]["collect"]["backend"] == "cpu"
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["config"]["collect"]["backend"] = "auto"  # as a dataset of an older symjax
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert collect(with_backend("cpu"), out, progress=False)["shards"] == first["shards"]
+
+
+def test_recorded_backend_is_the_resolved_one_unless_the_dataset_recorded_auto(tmp_path):
+    from symjax.data.collect import _recorded_backend
+
+    assert _recorded_backend(tmp_path, "cpu") == "cpu"  # no dataset yet: the resolved backend
+    for recorded, rows_from, want in (("auto", "cpu", "auto"), ("auto", "mjx", "cpu"),
+                                      ("cpu", "cpu", "cpu")):  # fmt: skip
+        m = {"schema_version": 1, "shards": [], "backend": rows_from,
+             "config": {"collect": {"backend": recorded}}}  # fmt: skip
+        (tmp_path / "manifest.json").write_text(json.dumps(m))
+        assert _recorded_backend(tmp_path, "cpu") == want, (recorded, rows_from)

@@ -14,7 +14,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from symjax.config import Config
-from symjax.data.dataset import DatasetWriter, load_dataset
+from symjax.data.dataset import MANIFEST, DatasetWriter, load_dataset, read_manifest
 from symjax.data.stats import dataset_stats, format_stats
 from symjax.sharding import make_mesh
 from symjax.sim.backends import make_engine, resolve_backend
@@ -83,6 +83,18 @@ def run_wave(cfg: Config, scenes, engine, wave: list[tuple]) -> list[tuple[int, 
     return out
 
 
+def _recorded_backend(out: str | Path, backend: str) -> str:
+    """collect.backend as the dataset's identity records it: the backend it resolves to (auto
+    and cpu that both step on the cpu backend make one dataset), or "auto" for a dataset in
+    `out` recorded so before the choice was resolved, whose rows came from `backend`."""
+    path = Path(out) / MANIFEST
+    old = read_manifest(path) if path.is_file() else {}
+    recorded = old
+    for key in ("config", "collect", "backend"):
+        recorded = recorded.get(key) if isinstance(recorded, dict) else None
+    return "auto" if recorded == "auto" and old.get("backend") == backend else backend
+
+
 def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
     """Write (or finish) the dataset of cfg into `out`; returns the final manifest."""
     backend = resolve_backend(cfg.collect.backend)
@@ -102,6 +114,7 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
     # what the rows depend on: the world and the exploration (not the models, the planner or the
     # device count), so later config fields never orphan a dataset
     identity = {k: v for k, v in cfg.to_dict().items() if k in ("preset", "sim", "collect")}
+    identity["collect"]["backend"] = _recorded_backend(out, backend)
     plan = shard_plan(cfg)
     writer = DatasetWriter(
         out,
