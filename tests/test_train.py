@@ -250,3 +250,19 @@ def test_a_resume_keeps_each_epoch_once_in_the_metrics(ds_dir, debug_cfg, tmp_pa
         f.write(json.dumps({"epoch": 4, "stage": 2, "train_loss": [0.0], "val_loss": [0.0]}) + "\n")
     train_variant(cfg, ds, "ours", tmp_path / "m", progress=False)
     assert [json.loads(s)["epoch"] for s in path.read_text().splitlines()] == [1, 2, 3, 4]
+
+
+@pytest.mark.slow  # ~45 s: trains two seeds
+def test_a_run_resumes_only_with_its_seeds_and_a_load_writes_nothing(ds_dir, debug_cfg, tmp_path):
+    cfg, ds = _cfg(debug_cfg, epochs=2), load_dataset(ds_dir)
+    out = tmp_path / "ours"
+    train_variant(cfg, ds, "ours", out, seeds=(0, 1), progress=False)
+    files = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    train_variant(cfg, ds, "ours", out, seeds=(0, 1), progress=False, load_only=True)
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == files  # an input stays as it was
+    told = r"started with seeds \(0, 1\), this call asks for seeds \(0,\): resume it with its seeds"
+    with pytest.raises(TrainingError, match=told + r" \(--train.seeds 0 1\)"):
+        train_variant(cfg, ds, "ours", out, seeds=(0,), progress=False)
+    (out / "seeds.json").unlink()  # a run begun before the seeds were recorded
+    with pytest.raises(TrainingError, match=r"started with 2 seeds, this call asks for seeds"):
+        train_variant(cfg, ds, "ours", out, seeds=(0, 1, 2), progress=False)

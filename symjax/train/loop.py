@@ -14,8 +14,9 @@ from flax import nnx
 
 from symjax.config import Config
 from symjax.data.dataset import Dataset
-from symjax.io import write_json
+from symjax.io import read_json, write_json
 from symjax.sharding import make_mesh, replicate
+from symjax.train.ckpt import saved_tree
 from symjax.train.data import Norm, make_splits, model_inputs
 from symjax.train.inference import VARIANTS, Trained, build_model, make_predict_fn
 from symjax.train.losses import ALL_CHANNELS, FORCE_CONTACT
@@ -31,6 +32,7 @@ from symjax.train.shell import (
 from symjax.train.step import epoch_plan, make_epoch_fn, make_step_fn
 
 BEST = ("best_params", "best_val", "since_best")  # the early-stopping part of the state
+SEEDS = "seeds.json"  # the seeds a run was started with, beside its checkpoints
 
 
 def stage_of(cfg: Config, variant: str, epoch: int) -> int:
@@ -98,6 +100,28 @@ def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
+def _check_seeds(out: Path, variant: str, seeds: tuple, ckpts, write: bool) -> None:
+    """A run resumes with the seeds it was started with (out/seeds.json; for a run begun before
+    that file, as many as its checkpoint holds): TrainingError naming both otherwise. Records
+    the seeds of a run that starts here (when `write`)."""
+    started = read_json(out / SEEDS)
+    step = ckpts.latest()
+    if started is None and step is not None:  # an older run: its seed count, from the checkpoint
+        n = saved_tree(ckpts.dirs[0], step)["best_val"].shape[0]
+        started = None if n == len(seeds) else n
+    if started is None:
+        if write and step is None:
+            write_json(out / SEEDS, list(seeds))
+        return
+    if isinstance(started, int) or tuple(started) != seeds:
+        was = f"{started} seeds" if isinstance(started, int) else f"seeds {tuple(started)}"
+        flag = "" if isinstance(started, int) else f" (--train.seeds {' '.join(map(str, started))})"
+        raise TrainingError(
+            f"{out} ({variant}) was started with {was}, this call asks for seeds {seeds}: "
+            f"resume it with its seeds{flag}, or train these seeds into another --out"
+        )
+
+
 def train_variant(
     cfg: Config,
     ds: Dataset,
@@ -112,18 +136,20 @@ def train_variant(
 
     Writes out/metrics.jsonl (one line per epoch), out/norm.json, out/ckpt/{last,best}.
     stop_after: end after this many epochs in this call (tests of resumption). load_only: the run
-    must be finished already (TrainingError otherwise): an evaluation loads, it never trains.
+    must be finished already (TrainingError otherwise): an evaluation loads, it never trains,
+    and writes nothing into out.
     """
     if variant not in VARIANTS:
         raise TrainingError(f"unknown variant {variant!r}: choose one of {', '.join(VARIANTS)}")
     seeds = tuple(seeds or cfg.train.seeds)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     splits = make_splits(ds, cfg.train.test_size, cfg.train.val_fraction, cfg.train.split_seed)
     norm = Norm.fit(ds.arrays["effects"][splits.train], ds.arrays["actions"][splits.train])
-    write_json(out / "norm.json", norm.to_dict(), indent=None, sort_keys=False)
-    split_rows = {k: v.tolist() for k, v in dataclasses.asdict(splits).items()}
-    write_json(out / "splits.json", split_rows, indent=None, sort_keys=False)
+    if not load_only:  # a finished run wrote them when it trained; a load leaves it as it is
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "norm.json", norm.to_dict(), indent=None, sort_keys=False)
+        split_rows = {k: v.tolist() for k, v in dataclasses.asdict(splits).items()}
+        write_json(out / "splits.json", split_rows, indent=None, sort_keys=False)
     mesh = make_mesh(cfg.devices)  # one device: replicate and the constraints are no-ops
     train = replicate(jax.device_put(model_inputs(ds, splits.train, norm)), mesh)
     val = replicate(jax.device_put(model_inputs(ds, splits.val, norm)), mesh)
@@ -152,6 +178,7 @@ def train_variant(
         stop_after=stop_after,
     )
     ckpts = Checkpoints(run)
+    _check_seeds(out, variant, seeds, ckpts, write=not load_only)
     restored, start = resume(run, ckpts, state, optional=("since_best",))
     state = restored or state
 

@@ -69,8 +69,10 @@ def truncate_metrics(path: Path, epoch: int) -> None:
     """Drop the lines of metrics.jsonl past `epoch`, the checkpoint being resumed from, so that
     the file holds each epoch once."""
     if path.exists():
-        keep = [s for s in path.read_text().splitlines() if json.loads(s)["epoch"] <= epoch]
-        path.write_text("".join(s + "\n" for s in keep))
+        text = path.read_text()
+        keep = "".join(s + "\n" for s in text.splitlines() if json.loads(s)["epoch"] <= epoch)
+        if keep != text:  # a finished run that is only loaded stays untouched
+            path.write_text(keep)
 
 
 class Checkpoints:
