@@ -46,7 +46,13 @@ def build_agent(run: Run) -> dict:
     require(run.train, run.fingerprint("model", "train"))
     try:
         trained = train_variant(
-            cfg, ds, "ours", run.train / "ours", seeds=cfg.train.seeds, load_only=True
+            cfg,
+            ds,
+            "ours",
+            run.train / "ours",
+            seeds=cfg.train.seeds,
+            progress=run.progress,
+            load_only=True,
         )
     except TrainingError as exc:
         raise StageError(str(exc)) from None

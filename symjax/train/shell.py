@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time
@@ -192,7 +193,9 @@ def train_epochs(
         desc=f"train {run.name}" + (f" x{len(run.seeds)} seeds" if run.seeds else ""),
         unit="epoch",
     )
-    with bar, run.metrics.open("a") as log:
+    # nothing to train (a finished run, loaded): its folder is left as it is, read-only or not
+    log = run.metrics.open("a") if start < end else contextlib.nullcontext()
+    with bar, log:
         for epoch in bar:
             t0 = time.perf_counter()
             state, report = body(state, epoch)
