@@ -13,7 +13,7 @@ import tyro
 
 from symjax.act.agent_meta import AgentError, read_agent_config
 from symjax.cli_args import build_parser
-from symjax.config import PRESETS, Config, get_config
+from symjax.config import PRESETS, Config, differences, get_config
 from symjax.failures import (
     Interrupted,
     environment_problem,
@@ -24,6 +24,7 @@ from symjax.failures import (
     one_line,
     raise_on_signals,
 )
+from symjax.fingerprint import field_at
 from symjax.io import write_json
 from symjax.lock import hold
 from symjax.validate import check_values
@@ -54,12 +55,34 @@ def _agent_base(args: argparse.Namespace) -> Config | None:
     return dataclasses.replace(made, collect=collect, devices=None)
 
 
+# what an agent is built of (its networks, library and dataset) and what no agent command reads:
+# a flag there cannot take effect on a loaded agent
+_BAKED = ("sim.", "model.", "train.", "cnmp.", "collect.", "plan.support_threshold")
+_UNREAD = ("dp.", "ceiling.")
+
+
+def _refuse_baked(args: argparse.Namespace, made: Config, cfg: Config) -> None:
+    """AgentError naming the first flag that changes a field of _BAKED or _UNREAD from what the
+    loaded agent's config holds."""
+    old, new = made.to_dict(), cfg.to_dict()
+    for field in differences(old, new):
+        if field == "collect.backend" or not field.startswith(_BAKED + _UNREAD):
+            continue
+        flag = "--" + field.replace("_", "-")
+        if field.startswith(_UNREAD):
+            raise AgentError(f"{flag}: symjax {args.command} does not read {field}; drop it")
+        raise AgentError(
+            f"{flag} cannot take effect on a loaded agent: {args.agent} was built with {field} = "
+            f"{field_at(old, field)!r}; drop the flag, or build an agent with it (symjax train "
+            "and symjax cnmp)"
+        )
+
+
 def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
     """Preset (or the loaded agent's own config), then the common flags, then any
-    `--section.field value` override (tyro)."""
-    cfg = _agent_base(args)
-    if cfg is None:
-        cfg = get_config(args.preset or "quick")
+    `--section.field value` override (tyro); for an agent, no flag that cannot take effect."""
+    made = _agent_base(args)
+    cfg = made if made is not None else get_config(args.preset or "quick")
     collect = cfg.collect
     if getattr(args, "backend", None):
         collect = dataclasses.replace(collect, backend=args.backend)
@@ -70,6 +93,8 @@ def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
         cfg = dataclasses.replace(cfg, devices=args.devices)
     if overrides:
         cfg = tyro.cli(Config, default=cfg, args=overrides, prog=f"symjax {args.command}")
+    if made is not None:
+        _refuse_baked(args, made, cfg)
     return cfg
 
 

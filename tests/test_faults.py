@@ -229,7 +229,7 @@ def test_plan_refuses_a_missing_agent_and_one_made_under_other_settings(debug_ru
     res = symjax_cli("plan", "--preset", "debug", "--agent", str(root / "t2" / "agent"),
                      "--out", str(tmp_path / "p"), "--sim.workspace-x", "0.60", "0.61",
                      "--plan.bounds-x", "0.55", "0.65")  # fmt: skip
-    refused(res, "other settings", "sim.workspace_x")
+    refused(res, "--sim.workspace-x cannot take effect on a loaded agent", "sim.workspace_x")
 
 
 @pytest.mark.slow  # ~15 s: three collects (test_recorded_backend_... keeps the rule)

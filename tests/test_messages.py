@@ -289,3 +289,29 @@ def test_library_error_reports_are_held_back_only_when_the_command_fails(capsys)
         logging.getLogger("absl").error("the write failed")
         raise OSError(errno.ENOSPC, "No space left on device")
     assert capsys.readouterr().err == ""  # the command's own line tells it
+
+
+# --- flags a loaded agent cannot take ----------------------------------------------------------
+
+AGENT = str(QUICK.parent / "plan" / "agent")
+
+
+@pytest.mark.parametrize("flag,value,line", [
+    ("--plan.support-threshold", "1",
+     f"--plan.support-threshold cannot take effect on a loaded agent: {AGENT} was built with "
+     "plan.support_threshold = 3; drop the flag, or build an agent with it (symjax train and "
+     "symjax cnmp)"),
+    ("--dp.epochs", "3", "--dp.epochs: symjax plan does not read dp.epochs; drop it"),
+])  # fmt: skip
+def test_plan_refuses_a_flag_its_agent_cannot_take(flag, value, line):
+    res = symjax_cli("plan", "--agent", AGENT, "--task", "1", "--object", "cube", flag, value)
+    assert (res.returncode, res.stderr) == (2, f"symjax plan: error: {line}\n"), res.stderr
+
+
+def test_plan_takes_the_flags_it_plans_with():
+    from symjax.cli import build_parser, resolve_config
+
+    argv = ["plan", "--agent", AGENT, "--plan.d-max", "2", "--plan.support-threshold", "3"]
+    args, overrides = build_parser("quick").parse_known_args(argv)
+    cfg = resolve_config(args, overrides)
+    assert cfg.plan.d_max == 2 and cfg.plan.support_threshold == 3  # the agent's own: no change
