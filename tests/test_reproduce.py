@@ -118,10 +118,10 @@ def test_report_shows_paper_numbers_beside_ours():
     from symjax.stages.report import render_report
 
     md = render_report(_results(), None, None, {"fewshot": {"torus": {}}})
-    assert "| ours | 1.70 ± 0.036 | 4.00 ± 0.50 (2 seeds) |" in md
+    assert "| ours | 1.70 ± 0.036 | 4.00 ± 0.71 (2 seeds) |" in md
     # Table II: one row per method, the paper's value beside each (cube: ours 4.49, DP 5.09)
-    assert "| cube | ours | 4.00, sd 0.50 over 2 runs | 4.49 |" in md
-    assert "| Diffusion Policy (image) | 4.00, sd 0.50 over 2 runs | 5.09 | 0.01 |" in md
+    assert "| cube | ours | 4.00, sd 0.71 over 2 runs | 4.49 |" in md
+    assert "| Diffusion Policy (image) | 4.00, sd 0.71 over 2 runs | 5.09 | 0.01 |" in md
     assert "torus" in md and "cube / ball" in md  # few-shot vs the paper's assignment
 
 
