@@ -70,7 +70,7 @@ def test_stages_resume_and_refuse_other_configs(debug_cfg, tmp_path, capsys):
 
 
 def _results():
-    s = {"mean": 4.0, "std": 0.5, "runs": [3.5, 4.5]}
+    s = {"mean": 4.0, "std": 0.7071067811865476, "runs": [3.5, 4.5]}
     return {
         "schema_version": 1,
         "preset": "debug",
@@ -118,10 +118,10 @@ def test_report_shows_paper_numbers_beside_ours():
     from symjax.stages.report import render_report
 
     md = render_report(_results(), None, None, {"fewshot": {"torus": {}}})
-    assert "| ours | 1.70 ± 0.036 | 4.00 ± 0.50 (2 seeds) |" in md
+    assert "| ours | 1.70 ± 0.036 | 4.00 ± 0.71 (2 seeds) |" in md
     # Table II: one row per method, the paper's value beside each (cube: ours 4.49, DP 5.09)
-    assert "| cube | ours | 4.00, sd 0.50 over 2 runs | 4.49 |" in md
-    assert "| Diffusion Policy (image) | 4.00, sd 0.50 over 2 runs | 5.09 | 0.01 |" in md
+    assert "| cube | ours | 4.00, sd 0.71 over 2 runs | 4.49 |" in md
+    assert "| Diffusion Policy (image) | 4.00, sd 0.71 over 2 runs | 5.09 | 0.01 |" in md
     assert "torus" in md and "cube / ball" in md  # few-shot vs the paper's assignment
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time
@@ -88,7 +89,9 @@ def truncate_metrics(path: Path, epoch: int) -> None:
             ) from None
         if row["epoch"] <= epoch:
             keep.append(line)
-    atomic_write(path, lambda f: f.write("".join(s + "\n" for s in keep).encode()))
+    if len(keep) < len(lines) or not path.read_text().endswith("\n"):
+        # a finished run that is only loaded stays untouched
+        atomic_write(path, lambda f: f.write("".join(s + "\n" for s in keep).encode()))
 
 
 def resume(run: Run, ckpts: Checkpoints, template: dict, optional: tuple[str, ...] = ()):
@@ -179,7 +182,9 @@ def train_epochs(
         desc=f"train {run.name}" + (f" x{len(run.seeds)} seeds" if run.seeds else ""),
         unit="epoch",
     )
-    with bar, run.metrics.open("a") as log:
+    # nothing to train (a finished run, loaded): its folder is left as it is, read-only or not
+    log = run.metrics.open("a") if start < end else contextlib.nullcontext()
+    with bar, log:
         for epoch in bar:
             t0 = time.perf_counter()
             state, report = body(state, epoch)
