@@ -292,3 +292,12 @@ def test_cnmp_refuses_a_train_dir_with_a_truncated_checkpoint(debug_run, tmp_pat
                      "--train-dir", str(train), "--out", str(tmp_path / "plan"),
                      "--quiet")  # fmt: skip
     refused(res, str(victim), "sha256")
+
+
+def test_atomic_writes_get_the_mode_a_plain_open_gives(tmp_path):
+    from symjax.io import write_json
+
+    plain = tmp_path / "plain.json"
+    plain.write_text("{}")
+    written = write_json(tmp_path / "atomic.json", {"a": 1})
+    assert written.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777
