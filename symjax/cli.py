@@ -23,6 +23,7 @@ from symjax.failures import (
     held_back,
     one_line,
     raise_on_signals,
+    restore_signals,
 )
 from symjax.fingerprint import field_at
 from symjax.io import write_json
@@ -186,7 +187,7 @@ def _main(argv: list[str] | None, seen: list) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Run one command; exit 0, 1 (check found problems), 2 (an error the user can fix), 3 (a
     bug), 130 / 143 (SIGINT / SIGTERM) with one line saying what is done (docs/errors.md)."""
-    raise_on_signals()
+    old = raise_on_signals()
     seen: list = []  # the parsed flags, once parsed: the interrupt's line names their --out
     try:
         return _main(argv, seen)
@@ -195,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
         how = f"interrupted ({exc})" if isinstance(exc, Interrupted) else "interrupted (SIGINT)"
         _say(args, how, finished(getattr(args, "command", None), getattr(args, "out", None)))
         return exit_code(exc)
+    finally:
+        restore_signals(old, exiting=argv is None)  # argv None: the console script
 
 
 if __name__ == "__main__":

@@ -59,12 +59,21 @@ def _raise(signum: int, frame) -> None:
     raise Interrupted(signum)
 
 
-def raise_on_signals() -> None:
+def raise_on_signals() -> dict:
     """SIGINT and SIGTERM raise Interrupted: SIGTERM's default ends the process without a word
-    or a cleanup, and a shell starts a background job with SIGINT ignored."""
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, _raise)
+    or a cleanup, and a shell starts a background job with SIGINT ignored. -> the handlers they
+    had (for restore_signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def restore_signals(old: dict, exiting: bool) -> None:
+    """After a command: the handlers `old` back, or, when the process is exiting, SIGINT and
+    SIGTERM ignored, so that a signal during the interpreter's shutdown (the command is done)
+    changes neither the exit status nor the output."""
+    for sig, handler in old.items():
+        signal.signal(sig, signal.SIG_IGN if exiting else handler)
 
 
 def exit_code(exc: KeyboardInterrupt) -> int:

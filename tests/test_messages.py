@@ -143,7 +143,9 @@ def _collect_then(tmp_path, sig: int, ignore_sigint: bool = False):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     proc = subprocess.Popen(
-        [str(exe), "collect", "--preset", "debug", "--out", str(out), "--quiet"],
+        # 16 waves of 8 interactions: the signal comes well before the last, however loaded
+        [str(exe), "collect", "--preset", "debug", "--out", str(out), "--quiet",
+         "--collect.per-object", "64"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "JAX_PLATFORMS": "cpu"},
         preexec_fn=background if ignore_sigint else None,
