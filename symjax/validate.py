@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from symjax.config import DP_OBS, Config
@@ -15,6 +17,21 @@ MAX_OBJECT = (0.27, 0.20)
 
 MAX_PER_OBJECT = 1_000_000  # interactions per object: ~2 GB of dataset each
 SEED_LIMIT = 2**31  # seeds become JAX keys and NumPy int64 columns
+
+
+def row_bytes(cfg: Config) -> int:
+    """Bytes of one interaction in memory (float32 depth, actions, effects, positions, start,
+    parameters; int object, primitive and seed): training holds every row of the dataset."""
+    s = cfg.sim
+    return 4 * (s.depth_size**2 + s.T * (7 + 7 + 3) + 3 + 4) + 4 + 4 + 8
+
+
+def machine_memory() -> int | None:
+    """This machine's physical memory in bytes (None where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
 
 
 class ConfigError(ValueError):
@@ -180,4 +197,18 @@ def check_timestep(cfg: Config, model_timestep: float) -> None:
         raise ConfigError(
             f"sim.timestep {cfg.sim.timestep} differs from the MJCF's <option timestep> "
             f"{model_timestep}: edit the MJCF or leave sim.timestep at {model_timestep}"
+        )
+
+
+def check_fits(cfg: Config, memory: int | None) -> None:
+    """ConfigError unless cfg's dataset fits in `memory` bytes (this machine's: collect checks
+    it before it writes anything), which training holds whole."""
+    row, n_obj = row_bytes(cfg), max(len(cfg.collect.objects), 1)
+    need = cfg.collect.per_object * n_obj * row
+    if memory is not None and need > memory:
+        fit = memory // (row * n_obj)
+        raise ConfigError(
+            f"collect.per_object = {cfg.collect.per_object:,} x {n_obj} objects is "
+            f"{need / 1e9:.1f} GB in memory ({row:,} bytes a row), which training holds whole; "
+            f"this machine has {memory / 1e9:.1f} GB: at most {fit:,} per object fit"
         )

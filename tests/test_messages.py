@@ -317,3 +317,30 @@ def test_plan_takes_the_flags_it_plans_with():
     args, overrides = build_parser("quick").parse_known_args(argv)
     cfg = resolve_config(args, overrides)
     assert cfg.plan.d_max == 2 and cfg.plan.support_threshold == 3  # the agent's own: no change
+
+
+# --- counts: a dataset that this machine could not hold in training is refused at collect -----
+
+
+def test_a_dataset_larger_than_the_memory_is_refused_saying_how_many_fit():
+    import dataclasses
+
+    from symjax.config import get_config
+    from symjax.validate import ConfigError, check_fits, row_bytes
+
+    cfg = get_config("paper")
+    assert row_bytes(cfg) == 19_828  # a 64 px float32 depth image and 50 x 17 floats dominate
+    check_fits(cfg, memory=10**9)  # 5 x 1000 rows: 0.1 GB
+    big = dataclasses.replace(cfg, collect=dataclasses.replace(cfg.collect, per_object=20_000))
+    with pytest.raises(ConfigError, match=r"this machine has 1\.0 GB: at most 10,086 per object"):
+        check_fits(big, memory=10**9)
+
+
+def test_collect_refuses_what_no_machine_holds_before_writing(tmp_path):
+    out = tmp_path / "data"
+    res = symjax_cli("collect", "--preset", "debug", "--out", str(out),
+                     "--collect.per-object", "1000000", "--sim.depth-size", "512")  # fmt: skip
+    assert res.returncode == 2, res.stderr
+    assert re.fullmatch(r"symjax collect: error: collect\.per_object = 1,000,000 x 2 objects is "
+                        r"[\d.]+ GB in memory .* at most [\d,]+ per object fit\n", res.stderr)  # fmt: skip
+    assert not out.exists()

@@ -22,6 +22,7 @@ from symjax.sim.explore import plan_interactions, record, row_seeds
 from symjax.sim.objects import ObjectError
 from symjax.sim.primitives import N_PARAMS
 from symjax.sim.scene import build_scene, check_mjx, file_hashes
+from symjax.validate import check_fits, machine_memory
 
 
 def software_versions() -> dict[str, str]:
@@ -97,6 +98,7 @@ def _recorded_backend(out: str | Path, backend: str) -> str:
 
 def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
     """Write (or finish) the dataset of cfg into `out`; returns the final manifest."""
+    check_fits(cfg, machine_memory())
     backend = resolve_backend(cfg.collect.backend)
     scenes = [build_scene(o) for o in cfg.collect.objects]  # bad names fail here, before any I/O
     names = [s.name for s in scenes]
