@@ -341,6 +341,6 @@ def test_collect_refuses_what_no_machine_holds_before_writing(tmp_path):
     res = symjax_cli("collect", "--preset", "debug", "--out", str(out),
                      "--collect.per-object", "1000000", "--sim.depth-size", "512")  # fmt: skip
     assert res.returncode == 2, res.stderr
-    assert re.fullmatch(r"symjax collect: error: collect\.per_object = 1,000,000 x 2 objects is "
-                        r"[\d.]+ GB in memory .* at most [\d,]+ per object fit\n", res.stderr)  # fmt: skip
+    line = r"symjax collect: error: collect\.per_object = 1,000,000 x 2 objects is [\d.]+ GB "
+    assert re.fullmatch(line + r"in memory .* at most [\d,]+ per object fit\n", res.stderr)
     assert not out.exists()
