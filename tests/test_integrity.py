@@ -301,3 +301,38 @@ def test_atomic_writes_get_the_mode_a_plain_open_gives(tmp_path):
     plain.write_text("{}")
     written = write_json(tmp_path / "atomic.json", {"a": 1})
     assert written.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777
+
+
+def test_a_stage_output_edited_is_refused_and_one_deleted_is_made_again(
+    debug_cfg, tmp_path, monkeypatch
+):
+    from symjax.io import DamagedFile, write_json, write_jsonl
+    from symjax.stages import outputs
+    from symjax.stages import reproduce as rp
+    from symjax.stages.registry import Stage
+    from symjax.stages.run import Run
+
+    calls = []
+
+    def tasks(run):
+        calls.append(len(calls))
+        write_json(run.out / "plan" / "results.json", {"call": len(calls)})
+        write_jsonl(run.out / "plan" / "tests.jsonl", [{"test": 0}])
+        return {}
+
+    monkeypatch.setitem(rp.STAGES, "tasks", Stage("tasks", tasks, needs_data=False))
+    run = Run.at(debug_cfg, tmp_path, progress=False)
+    rp.run_stages(run, ["tasks"])
+    state = json.loads((tmp_path / "stages.json").read_text())
+    assert set(state["tasks"]["sha256"]) == {"plan/results.json", "plan/tests.jsonl"}
+    rp.run_stages(run, ["tasks"])
+    assert calls == [0]  # done, its outputs intact
+    (tmp_path / "plan" / "results.json").write_text('{"call": 9}')
+    with pytest.raises(DamagedFile, match=r"plan/results.json does not match .* the tasks stage"):
+        rp.run_stages(run, ["tasks"])
+    with pytest.raises(DamagedFile, match="delete it and run the same command again"):
+        outputs.verify(tmp_path, state)
+    (tmp_path / "plan" / "results.json").unlink()
+    rp.run_stages(run, ["tasks"])
+    assert calls == [0, 1]  # a deleted output runs its stage again
+    outputs.verify(tmp_path, json.loads((tmp_path / "stages.json").read_text()))

@@ -12,7 +12,7 @@ import numpy as np
 from symjax.config import Config
 from symjax.io import read_json, read_jsonl, write_json
 from symjax.sim.objects import ObjectError, resolve_object
-from symjax.stages import ORDER, do_nothing, paper
+from symjax.stages import ORDER, do_nothing, outputs, paper
 from symjax.stages.figures import learning_curves, planning_chart
 from symjax.stages.outcomes import outcome_table, task2_outcomes
 from symjax.stages.report_tables import (
@@ -28,8 +28,8 @@ from symjax.stages.schema import BitAblation, CnmpResults, TableOne
 from symjax.stages.stats import mcnemar_pvalue, paired_t_pvalue
 
 # every stage's per-test records (act.records), under the run directory
-RECORDS = ("plan/tests.jsonl", "plan/oracle_tests.jsonl", "plan/fewshot_tests.jsonl",
-           "baseline/tests.jsonl")  # fmt: skip
+# every method's per-test records: the stages' JSON-lines outputs
+RECORDS = tuple(f for fs in outputs.OUTPUTS.values() for f in fs if f.endswith(".jsonl"))
 CHART = "planning_tables.png"  # Tables II and III as bars, in out/figures/
 CURVES = "learning_curves.png"
 
@@ -76,6 +76,8 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     the stages ran, when not all on this process's JAX device (runs assembled from several
     machines)."""
     out = Path(out)
+    stages = read_json(out / "stages.json") or {}
+    outputs.verify(out, stages)  # before any stage output is read
     train = _typed(TableOne, read_json(out / "train" / "results.json"))
     cnmp = _typed(CnmpResults, read_json(out / "plan" / "cnmp_results.json"))
     tasks = read_json(out / "plan" / "results.json")
@@ -83,7 +85,6 @@ def assemble(cfg: Config, out: Path, device: str | None = None) -> dict:
     dp = read_json(out / "baseline" / "results.json")
     ablation = _typed(BitAblation, read_json(out / "ablation" / "results.json"))
     oracle = read_json(out / "plan" / "oracle_results.json")
-    stages = read_json(out / "stages.json") or {}
 
     res: dict = {
         "schema_version": 1,

@@ -27,6 +27,7 @@ from symjax.config import Config, differences
 from symjax.fingerprint import field_at
 from symjax.io import read_json, write_json
 from symjax.sim.backends import resolve_backend
+from symjax.stages import outputs
 from symjax.stages.registry import STAGES
 from symjax.stages.report import assemble
 from symjax.stages.run import Run, StageError
@@ -77,9 +78,13 @@ def run_stages(run: Run, names: list[str]) -> None:
     none of them trains it again."""
     state_path = run.out / "stages.json"
     state = run.read_json(state_path, {})
+    outputs.verify(run.out, state)
     for name in names:
         stage = STAGES[name]
-        if state.get(name, {}).get("done"):
+        gone = outputs.missing(run.out, state.get(name, {}))
+        if gone:
+            print(f"[reproduce] {name}: {gone[0]} is gone; running the stage again", flush=True)
+        elif state.get(name, {}).get("done"):
             print(f"[reproduce] {name}: done earlier ({state[name]['seconds']:.0f} s)")
             continue
         if stage.needs_data and not (run.data / "manifest.json").exists():
@@ -89,6 +94,7 @@ def run_stages(run: Run, names: list[str]) -> None:
         res = stage.run(run)
         seconds = time.perf_counter() - t0
         state[name] = {"done": True, "seconds": seconds, **stage.record(res, seconds)}
+        state[name]["sha256"] = outputs.record(run.out, name)
         run.write_json(state_path, state)
         print(f"[reproduce] {name}: {state[name]['seconds']:.0f} s", flush=True)
 
