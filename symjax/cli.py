@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import io
 import os
 import sys
 from pathlib import Path
@@ -93,10 +94,44 @@ def resolve_config(args: argparse.Namespace, overrides: list[str]) -> Config:
     if getattr(args, "devices", None) is not None:
         cfg = dataclasses.replace(cfg, devices=args.devices)
     if overrides:
-        cfg = tyro.cli(Config, default=cfg, args=overrides, prog=f"symjax {args.command}")
+        cfg = _parse_overrides(cfg, overrides, f"symjax {args.command}")
     if made is not None:
         _refuse_baked(args, made, cfg)
     return cfg
+
+
+def _parse_overrides(cfg: Config, overrides: list[str], prog: str) -> Config:
+    """cfg with the `--section.field value` overrides (tyro; a bool takes True or False, as the
+    help says); a value tyro refuses is a ValueError of one line, not tyro's boxed message."""
+    said = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+            return tyro.cli(
+                Config, default=cfg, args=overrides, prog=prog,
+                config=(tyro.conf.FlagConversionOff,),
+            )  # fmt: skip
+    except SystemExit:
+        raise ValueError(
+            _tyro_message(said.getvalue()) or "could not parse " + " ".join(overrides)
+        ) from None
+
+
+def _tyro_message(text: str) -> str:
+    """One line from tyro's boxed error: the box's message, and the option it suggests."""
+    blocks: list[list[str]] = [[]]
+    for ln in text.splitlines():
+        ln = ln.strip(" │╭╰╮╯")
+        if ln and set(ln) <= set("-─ "):  # a rule between the box's parts
+            blocks.append([])
+        elif ln:
+            blocks[-1].append(ln)
+    if len(blocks) < 2 or not blocks[1]:
+        return ""
+    msg = " ".join(blocks[1])
+    hint = [b for b in blocks[2:] if b and b[0].startswith("Perhaps you meant")]
+    if hint and len(hint[0]) > 1:
+        msg += f" (perhaps {hint[0][1].split()[0]})"
+    return msg
 
 
 def _lock(args):

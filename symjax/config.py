@@ -62,6 +62,8 @@ class ModelConfig:
     fc_hidden: tuple[int, ...] = (256, 128)  # the fully-connected action-encoder variant
     decoder_hidden: tuple[int, ...] = (128, 256)  # effect decoder's hidden widths
     tau: float = 1.0  # Gumbel-sigmoid temperature (paper: 1)
+    # the Transformer action encoder also embeds each control point's change from the previous
+    action_velocity: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,6 +85,7 @@ class TrainConfig:
     # weight of the code-usage entropy of both bottlenecks subtracted from the loss (0: the
     # paper's loss alone); symjax.train.losses.code_usage_entropy
     usage_weight: float = 0.0
+    usage_stage2: float = 1.0  # the usage weight's multiplier in stage 2 (0: stage 1 only)
     # stop once no seed's stage-2 validation loss improved for this many epochs (0: never); the
     # best-validation parameters are the result either way
     patience: int = 0

@@ -109,6 +109,7 @@ def check_values(cfg: Config) -> None:
     if len(set(names)) < len(names):
         raise ConfigError(f"collect.objects names an object twice: {', '.join(names)}")
     for name, v in (("train.usage_weight", t.usage_weight), ("train.patience", t.patience),
+                    ("train.usage_stage2", t.usage_stage2),
                     ("cnmp.weight_decay", cfg.cnmp.weight_decay),
                     ("dp.steps_per_epoch", d.steps_per_epoch)):  # fmt: skip
         if not (np.isfinite(v) and v >= 0):

@@ -319,6 +319,26 @@ def test_plan_takes_the_flags_it_plans_with():
     assert cfg.plan.d_max == 2 and cfg.plan.support_threshold == 3  # the agent's own: no change
 
 
+@pytest.mark.parametrize("override,line", [
+    (["--train.lr", "abc"], "Error parsing --train.lr: could not convert string to float: 'abc'"),
+    (["--train.lrr", "3"], "Unrecognized options: --train.lrr, 3 (perhaps --train.lr)"),
+    (["--plan.fewshot-cover", "maybe"], "invalid choice 'maybe' for argument "
+     "'--plan.fewshot-cover'. Expected one of ('True', 'False')."),
+])  # fmt: skip
+def test_an_override_the_parser_refuses_is_one_line(tmp_path, override, line):
+    res = symjax_cli("train", "--data", str(tmp_path / "none"), *override)
+    assert (res.returncode, res.stderr) == (2, f"symjax train: error: {line}\n"), res.stderr
+
+
+def test_a_bool_override_takes_the_value_its_help_shows():
+    from symjax.cli import build_parser, resolve_config
+
+    for value, want in (("False", False), ("True", True)):
+        argv = ["train", "--data", "x", "--model.action-velocity", value]
+        args, overrides = build_parser("quick").parse_known_args(argv)
+        assert resolve_config(args, overrides).model.action_velocity is want
+
+
 # --- counts: a dataset that this machine could not hold in training is refused at collect -----
 
 

@@ -113,6 +113,9 @@ def test_table1_end_to_end_on_debug(ds_dir, debug_cfg, tmp_path):
         for d in seeds:
             assert 0 < d["layout_floor_cm"] < 100 and 0 <= d["layout_unseen_cells"] <= 1
             assert set(d["layout_floor_by_object_cm"]) == {"cube", "block_x"}
+            assert 0 < d["direction_floor_cm"] < 100
+            assert all(0 <= r <= 1 + 1e-9 for r in d["direction_resultant"].values())
+            assert all(-1e-9 <= r <= 1 + 1e-9 for r in d["start_r2"].values())
             for g in d["shared_object_symbols"]:  # only objects this seed gives one symbol
                 a, b = g["objects"]
                 assert d["object_symbols"][a] == d["object_symbols"][b] == g["z_o"]
@@ -157,6 +160,32 @@ def test_code_usage_and_stage1_collapse_are_read_from_the_symbols():
     rare = za.copy()
     rare[0] = 31
     assert codes_in_use(rare, prim, 32)["push"] == 3
+
+
+def test_direction_resultant_tells_sharp_codes_from_mixed_ones():
+    from symjax.train.evaluate import direction_resultant
+
+    prim = np.zeros(8, int)  # pushes: two codes, each of one direction
+    params = np.zeros((8, 2))
+    params[4:, 0] = np.pi / 2
+    sharp = direction_resultant(np.repeat([0, 1], 4), prim, params)
+    assert sharp == {"push": pytest.approx(1.0)}
+    # one code holding two opposite directions half and half: no direction at all
+    mixed = direction_resultant(
+        np.zeros(8, int), prim, np.where(np.arange(8)[:, None] < 4, 0.0, np.pi) * [1, 0]
+    )
+    assert mixed["push"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_start_r2_is_the_share_of_start_variance_the_codes_hold():
+    from symjax.train.evaluate import start_r2
+
+    start = np.array([[0.5, 0.0, 0], [0.5, 0.1, 0], [0.8, 0.0, 0], [0.8, 0.1, 0]])
+    prim = np.zeros(4, int)
+    # codes by x: x's variance (0.09) of the total (0.09 + 0.01) is explained
+    assert start_r2(np.array([0, 0, 1, 1]), prim, start)["push"] == pytest.approx(0.9)
+    assert start_r2(np.array([0, 1, 0, 1]), prim, start)["push"] == pytest.approx(0.1)
+    assert start_r2(np.zeros(4, int), prim, start)["push"] == pytest.approx(0.0)
 
 
 def test_layout_floor_is_the_error_of_the_cell_means():

@@ -28,7 +28,7 @@ class EffectNet(nnx.Module):
             self.action_encoder = FcActionEncoder(cfg.s_a, T, cfg.fc_hidden, rngs)
         else:
             self.action_encoder = ActionEncoder(
-                cfg.s_a, T, cfg.d_model, cfg.n_heads, cfg.n_layers, rngs
+                cfg.s_a, T, cfg.d_model, cfg.n_heads, cfg.n_layers, rngs, cfg.action_velocity
             )
         self.decoder = Decoder(cfg.s_o + cfg.s_a, T, cfg.decoder_hidden, rngs)
         self.tau = cfg.tau

@@ -58,16 +58,25 @@ class TransformerBlock(nnx.Module):
 
 class ActionEncoder(nnx.Module):
     """Joint trajectory [..., T, 7] -> s_a logits: linear embedding + sinusoidal positions,
-    Transformer blocks, mean pooling over time, linear head."""
+    Transformer blocks, mean pooling over time, linear head. With `velocity` each control point
+    is embedded with its change from the previous one: the direction a primitive moves in is
+    then read at each point, not only by comparing points that attention must find."""
 
-    def __init__(self, s_a: int, T: int, d: int, n_heads: int, n_layers: int, rngs: nnx.Rngs):
-        self.embed = nnx.Linear(7, d, rngs=rngs)
+    def __init__(
+        self, s_a: int, T: int, d: int, n_heads: int, n_layers: int, rngs: nnx.Rngs,
+        velocity: bool = False,
+    ):  # fmt: skip
+        self.velocity = velocity
+        self.embed = nnx.Linear(14 if velocity else 7, d, rngs=rngs)
         self.pos = nnx.Variable(sinusoidal_encoding(T, d))  # fixed, not trained
         self.blocks = nnx.List([TransformerBlock(d, n_heads, rngs) for _ in range(n_layers)])
         self.ln = nnx.LayerNorm(d, rngs=rngs)
         self.head = nnx.Linear(d, s_a, rngs=rngs)
 
     def __call__(self, actions: jax.Array) -> jax.Array:
+        if self.velocity:
+            prev = jnp.concatenate([actions[..., :1, :], actions[..., :-1, :]], axis=-2)
+            actions = jnp.concatenate([actions, actions - prev], axis=-1)
         x = self.embed(actions) + self.pos[...]
         for block in self.blocks:
             x = block(x)

@@ -69,16 +69,24 @@ def seed_table(per_seed: dict) -> list[str]:
     L = [
         "",
         "| variant | seed | error (cm) |"
-        + (" layout floor (cm) |" if floor else "")
+        + (
+            " layout floor (cm) | floor, 8 direction cells (cm) | direction R | start R² |"
+            if floor
+            else ""
+        )
         + " object symbols | action codes per primitive (push / pick-X / pick-Y) | "
         "stage 1 collapsed |",
-        "| --- | ---: | ---: |" + (" ---: |" if floor else "") + " ---: | --- | --- |",
+        "| --- | ---: | ---: |"
+        + (" ---: | ---: | --- | --- |" if floor else "")
+        + " ---: | --- | --- |",
     ]
     for v, seeds in per_seed.items():
         for d in seeds:
             codes = " / ".join(str(n) for n in d["action_codes_per_primitive"].values())
             f = d.get("layout_floor_cm")
-            cell = (f" {'—' if f is None else f'{f:.2f}'} |") if floor else ""
+            cell = (f" {_num(f)} | {_num(d.get('direction_floor_cm'))} | "
+                    f"{_resultants(d.get('direction_resultant'))} | "
+                    f"{_resultants(d.get('start_r2'))} |") if floor else ""  # fmt: skip
             L.append(
                 f"| {v} | {d['seed']} | {d['effect_error_cm']:.2f} |{cell} "
                 f"{d['distinct_object_symbols']} | {codes} | "
@@ -98,9 +106,25 @@ def seed_table(per_seed: dict) -> list[str]:
             "",
             "*Layout floor*: the error of predicting each test row by the mean recorded effect of "
             "the training rows that share its (z_o, z_a): the best a decoder that sees only the "
-            "symbols can do with this seed's symbols (docs/experiments.md).",
+            "symbols can do with this seed's symbols (docs/experiments.md). *8 direction "
+            "cells*: the same with the seed's object symbols and, in place of its action codes, "
+            "primitive × 8 direction sectors: what action codes that split each primitive by "
+            "direction alone would reach. *Direction R*: per primitive (push / pick-X / pick-Y), "
+            "the mean resultant length of the push or place directions within each action code "
+            "(training rows): 1 when a code holds one direction, 0.97 for 8 equal sectors. *Start "
+            "R²*: per primitive, the share of the variance of the object's start position that "
+            "the action codes explain: the effects are relative to the start, so codes that split "
+            "on it spend symbols on nothing they can predict.",
         ]
     return L
+
+
+def _num(f) -> str:
+    return "—" if f is None else f"{f:.2f}"
+
+
+def _resultants(r: dict | None) -> str:
+    return "—" if not r else " / ".join(f"{v:.2f}" for v in r.values())
 
 
 def rows_of(res: dict, obj: str) -> dict:

@@ -216,9 +216,60 @@ def seed_report(
             floor, unseen = layout_floor_cm(
                 fit_cells, ds.arrays["effects"][fit][..., :3], zo_s * 2**s_a + za_s, target[..., :3]
             )
+            # the same floor with hand-made action cells in place of z_a: what action codes that
+            # split each primitive by direction alone would give with this seed's object symbols
+            a = ds.arrays
+            hand_fit = cells(a["primitive"][fit], a["params"][fit], GAP_DIRECTIONS, 1)
+            hand = cells(prim, a["params"][idx], GAP_DIRECTIONS, 1)
+            n_cells = len(PRIMITIVES) * GAP_DIRECTIONS
+            action_floor, _ = layout_floor_cm(
+                np.asarray(bits_to_int(zo_fit[s])) * n_cells + hand_fit,
+                ds.arrays["effects"][fit][..., :3], zo_s * n_cells + hand, target[..., :3],
+            )  # fmt: skip
             out[-1] |= {
                 "layout_floor_cm": float(floor.mean()),
                 "layout_floor_by_object_cm": by_object(floor),
                 "layout_unseen_cells": unseen,
+                "direction_floor_cm": float(action_floor.mean()),
+                "direction_resultant": direction_resultant(
+                    np.asarray(bits_to_int(za_fit[s])),
+                    ds.arrays["primitive"][fit],
+                    ds.arrays["params"][fit],
+                ),  # on the training rows: a handful of rows per code would read as sharp
+                "start_r2": start_r2(
+                    np.asarray(bits_to_int(za_fit[s])), a["primitive"][fit], a["init_pos"][fit]
+                ),
             }
+    return out
+
+
+def direction_resultant(z_a: np.ndarray, primitive: np.ndarray, params: np.ndarray) -> dict:
+    """{primitive: mean over its rows of the resultant length of the directions (params[:, 0])
+    of the rows sharing its action code}: 1 when every code holds one direction, about 0.97 for
+    8 equal sectors, lower when codes mix directions."""
+    out = {}
+    for p, name in enumerate(PRIMITIVES):
+        m = primitive == p
+        if not m.any():
+            continue
+        r = [np.abs(np.exp(1j * params[m & (z_a == c), 0]).mean()) * np.sum(m & (z_a == c))
+             for c in np.unique(z_a[m])]  # fmt: skip
+        out[name] = float(np.sum(r) / m.sum())
+    return out
+
+
+def start_r2(z_a: np.ndarray, primitive: np.ndarray, start: np.ndarray) -> dict:
+    """{primitive: share of the variance of its rows' start positions (start[:, :2], x and y
+    pooled) that their action codes explain}: 0 when the codes do not depend on where the object
+    stood (the effects, relative to the start, do not), 1 when each code holds one place."""
+    out = {}
+    for p, name in enumerate(PRIMITIVES):
+        m = primitive == p
+        if m.sum() < 2:
+            continue
+        xy, codes = start[m, :2], z_a[m]
+        total = np.square(xy - xy.mean(0)).sum()
+        within = sum(np.square(xy[codes == c] - xy[codes == c].mean(0)).sum()
+                     for c in np.unique(codes))  # fmt: skip
+        out[name] = float(1 - within / max(total, 1e-12))
     return out

@@ -182,15 +182,18 @@ def train_variant(
     restored, start = resume(run, ckpts, state, optional=("since_best",))
     state = restored or state
 
-    epoch_fn = make_epoch_runner(
-        graphdef,
-        tx,
-        cfg.train.batch_size,
-        len(splits.train),
-        resolve_epoch_mode(cfg.train.epoch_mode),
-        mesh,
-        cfg.train.usage_weight,
-    )
+    mode = resolve_epoch_mode(cfg.train.epoch_mode)
+    weights = {1: cfg.train.usage_weight, 2: cfg.train.usage_weight * cfg.train.usage_stage2}
+    runners = {}  # per usage weight, built when a stage first needs it
+
+    def epoch_fn(stage, *args):
+        w = weights[stage]
+        if w not in runners:
+            runners[w] = make_epoch_runner(
+                graphdef, tx, cfg.train.batch_size, len(splits.train), mode, mesh, w
+            )
+        return runners[w](*args)
+
     predict = jax.jit(jax.vmap(make_predict_fn(graphdef), in_axes=(0, None, None, None)))
     full_mask = jnp.array(ALL_CHANNELS)
     base_keys = [jax.random.key(s) for s in seeds]
@@ -204,8 +207,9 @@ def train_variant(
         action_mask, channel_mask = stage_masks(cfg, stage)
         keys = jnp.stack([jax.random.fold_in(k, epoch) for k in base_keys])
         params, opt_state, losses = epoch_fn(
-            state["params"], state["opt_state"], rest, train, keys, action_mask, channel_mask
-        )
+            stage, state["params"], state["opt_state"], rest, train, keys, action_mask,
+            channel_mask,
+        )  # fmt: skip
         losses = np.asarray(losses)
         vl = val_loss(params)
         best_params, best_val, since_best = (state[k] for k in BEST)
