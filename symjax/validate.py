@@ -110,6 +110,7 @@ def check_values(cfg: Config) -> None:
         raise ConfigError(f"collect.objects names an object twice: {', '.join(names)}")
     for name, v in (("train.usage_weight", t.usage_weight), ("train.patience", t.patience),
                     ("train.usage_stage2", t.usage_stage2),
+                    ("train.stage2_force_weight", t.stage2_force_weight),
                     ("cnmp.weight_decay", cfg.cnmp.weight_decay),
                     ("dp.steps_per_epoch", d.steps_per_epoch)):  # fmt: skip
         if not (np.isfinite(v) and v >= 0):

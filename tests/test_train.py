@@ -38,6 +38,17 @@ def test_stage_schedule(debug_cfg):
     assert stage_of(debug_cfg, "single_stage", 0) == 2
 
 
+def test_stage_two_weighs_force_and_contact_by_its_weight(debug_cfg):
+    from symjax.train.loop import stage_masks
+
+    assert stage_masks(debug_cfg, 2)[1].tolist() == [1.0] * 7  # the paper's Eq. 4
+    cfg = dataclasses.replace(
+        debug_cfg, train=dataclasses.replace(debug_cfg.train, stage2_force_weight=0.25)
+    )
+    assert stage_masks(cfg, 2)[1].tolist() == [1.0] * 3 + [0.25] * 4
+    assert stage_masks(cfg, 1)[1].tolist() == [0.0] * 3 + [1.0] * 4  # stage 1 keeps its own
+
+
 def _cfg(debug_cfg, epochs=4):
     return dataclasses.replace(
         debug_cfg,
