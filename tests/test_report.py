@@ -296,3 +296,20 @@ def test_checker_names_outcome_counts_that_do_not_add_up():
     assert outcome_problems(bad) == ["task2_outcomes.ours.cube.last_step_miss_cm = True"]
     assert "not {n, outcomes" in outcome_problems({"ours": {"cube": [1]}})[0]
     assert outcome_problems([1]) != []
+
+
+def test_seed_table_prints_each_primitive_under_its_own_heading():
+    from symjax.sim.primitives import PRIMITIVES
+    from symjax.stages.report_tables import COLUMN_PRIMITIVES, seed_table
+
+    assert COLUMN_PRIMITIVES == PRIMITIVES
+    seed = {"seed": 0, "effect_error_cm": 4.0, "distinct_object_symbols": 5,
+            "stage1": {"collapsed": False}, "layout_floor_cm": 3.5, "direction_floor_cm": 2.3,
+            # sorted by name, as results.json holds them
+            "action_codes_per_primitive": {"pick_place_x": 12, "pick_place_y": 9, "push": 8},
+            "direction_resultant": {"pick_place_x": 0.9, "pick_place_y": 0.8, "push": 0.7},
+            "start_r2": {"pick_place_x": 0.5, "push": 0.1}}  # fmt: skip
+    row = [ln for ln in seed_table({"ours": [seed]}) if ln.startswith("| ours")][0]
+    assert "| 8 / 12 / 9 |" in row and "| 0.70 / 0.90 / 0.80 |" in row
+    assert "| 0.10 / 0.50 / — |" in row  # a primitive the seed lacks
+    assert "(push / pick-X / pick-Y)" in seed_table({"ours": [seed]})[1]

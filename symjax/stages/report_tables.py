@@ -82,7 +82,7 @@ def seed_table(per_seed: dict) -> list[str]:
     ]
     for v, seeds in per_seed.items():
         for d in seeds:
-            codes = " / ".join(str(n) for n in d["action_codes_per_primitive"].values())
+            codes = _by_primitive(d["action_codes_per_primitive"], str)
             f = d.get("layout_floor_cm")
             cell = (f" {_num(f)} | {_num(d.get('direction_floor_cm'))} | "
                     f"{_resultants(d.get('direction_resultant'))} | "
@@ -124,7 +124,16 @@ def _num(f) -> str:
 
 
 def _resultants(r: dict | None) -> str:
-    return "—" if not r else " / ".join(f"{v:.2f}" for v in r.values())
+    return "—" if not r else _by_primitive(r, lambda v: f"{v:.2f}")
+
+
+# the columns' order (push / pick-X / pick-Y): results.json holds them sorted by name
+COLUMN_PRIMITIVES = ("push", "pick_place_x", "pick_place_y")
+
+
+def _by_primitive(d: dict, fmt) -> str:
+    """A per-primitive dict's values in the column order, "—" for a primitive it lacks."""
+    return " / ".join(fmt(d[k]) if k in d else "—" for k in COLUMN_PRIMITIVES)
 
 
 def rows_of(res: dict, obj: str) -> dict:
