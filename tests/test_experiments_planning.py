@@ -106,8 +106,19 @@ def test_the_agent_is_the_seed_of_lowest_validation_loss(setup, tmp_path):
     k = int(np.argmin(trained.best_val))
     swapped = dataclasses.replace(trained, best_val=trained.best_val[::-1].copy())
     assert select_seed(trained) == k and select_seed(swapped) == 1 - k
+    from symjax.train.inference import object_symbol
+
+    # the seed that is not the first: a consumer reading seed 0 would read another network
+    agent = build_agent(cfg, ds, swapped, tmp_path / "agent", progress=False)
+    assert agent.trained.seeds == (1 - k,) and agent.seed_index == 0
+    loaded = load_agent(tmp_path / "agent", cfg)
+    for obj in cfg.plan.task_objects:  # the built agent plans with the symbols the loaded one has
+        assert object_symbol(agent.trained, obj, cfg) == object_symbol(loaded.trained, obj, cfg)
+    d, a = ds.arrays["depth"][:3], ds.arrays["actions"][:3]
+    for x, y in zip(agent.trained.predict(d, a), trained.predict(d, a), strict=True):
+        np.testing.assert_array_equal(x[0], y[1 - k])
     agent = build_agent(cfg, ds, trained, tmp_path / "agent", progress=False)
-    assert agent.seed_index == k
+    assert agent.trained.seeds == (k,)
     meta = json.loads((tmp_path / "agent" / "agent.json").read_text())
     assert meta["seed"] == k
     assert meta["seed_val_losses"] == {str(s): float(v) for s, v in enumerate(trained.best_val)}

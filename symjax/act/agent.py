@@ -101,8 +101,23 @@ def build_agent(
     agent = Agent(
         trained, library, controller, seed_index, seen, cfg, action_primitives(za, prim), spread
     )
-    save_agent(agent, cfg, out)
-    return agent
+    save_agent(agent, cfg, out)  # with every seed's validation loss, by which it was chosen
+    return own_seed(agent)
+
+
+def own_seed(agent: Agent) -> Agent:
+    """The agent holding only its own seed's network (seed_index 0), as `load_agent` gives it:
+    every consumer then reads the chosen seed's encoders, whether the agent was just built or
+    loaded (a caller that asked `agent.trained` for its object symbol without the seed index
+    read seed 0's encoder beside another seed's library and controller)."""
+    tr, i = agent.trained, agent.seed_index
+    one = dataclasses.replace(
+        tr,
+        seeds=(tr.seeds[i],),
+        params=jax.tree.map(lambda x: x[i : i + 1], tr.params),
+        best_val=None if tr.best_val is None else np.asarray(tr.best_val)[i : i + 1],
+    )
+    return dataclasses.replace(agent, trained=one, seed_index=0)
 
 
 def training_symbols(trained: Trained, ds: Dataset, rows: np.ndarray, seed_index: int = 0):

@@ -64,7 +64,7 @@ def main(
     check(out, fingerprint(cfg, ("model", "train", "cnmp"), ds.manifest))
     agent = build_agent(cfg, ds, trained, out / "agent", progress=progress)
     test = trained.splits.test[:n_rows]
-    zo, za = symbols(trained, ds, test, agent.seed_index)
+    zo, za = symbols(agent.trained, ds, test, agent.seed_index)
     gam = gammas_from_symbols(
         np.asarray(int_to_bits(zo, cfg.model.s_o)),
         np.asarray(int_to_bits(za, cfg.model.s_a)),
