@@ -3,6 +3,7 @@ the file system, and the libraries' own reports of the failure held back (SYMJAX
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import errno
 import json
@@ -65,7 +66,30 @@ def raise_on_signals() -> dict:
     had (for restore_signals)."""
     if threading.current_thread() is not threading.main_thread():
         return {}
+    if not getattr(sys.unraisablehook, "interrupts_again", False):
+        sys.unraisablehook = _unraisable(sys.unraisablehook)
     return {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _unraisable(hook):
+    """sys.unraisablehook that gives a swallowed Interrupted back to the main thread."""
+
+    def unraisable(u) -> None:
+        if not interrupt_again(u.exc_value):
+            hook(u)
+
+    unraisable.interrupts_again = True
+    return unraisable
+
+
+def interrupt_again(exc: BaseException | None) -> bool:
+    """A signal's Interrupted that Python could not raise (its handler ran inside a finaliser or
+    a callback, whose exception is only reported): sent to the main thread again, where the
+    handler raises it in the command's own code. -> whether exc was one."""
+    if not isinstance(exc, KeyboardInterrupt):
+        return False
+    _thread.interrupt_main(getattr(exc, "signum", signal.SIGINT))
+    return True
 
 
 def restore_signals(old: dict, exiting: bool) -> None:
@@ -211,7 +235,10 @@ def held_back():
         held.append("".join(traceback.format_exception(a.exc_type, a.exc_value, a.exc_traceback)))
 
     def unraisable_hook(u) -> None:
-        held.append("".join(traceback.format_exception(u.exc_type, u.exc_value, u.exc_traceback)))
+        if not interrupt_again(u.exc_value):
+            held.append(
+                "".join(traceback.format_exception(u.exc_type, u.exc_value, u.exc_traceback))
+            )
 
     threading.excepthook, sys.unraisablehook = thread_hook, unraisable_hook
     yield  # an exception here leaves everything held back

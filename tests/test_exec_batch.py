@@ -46,8 +46,12 @@ def test_stage_batching_equals_scene_batching_test_by_test(small_agent):
             for x, y in zip(a["episodes"][task], b["episodes"][task], strict=True):
                 assert x.executed == y.executed
                 np.testing.assert_array_equal(np.stack(x.positions), np.stack(y.positions))
-                if x.ctrls:
-                    np.testing.assert_array_equal(np.stack(x.ctrls), np.stack(y.ctrls))
+                if x.ctrls:  # the vmapped IK rounds by batch size on some CPUs (float32 ulps);
+                    # 1 µrad / 1 µm is far below anything the physics resolves (the positions
+                    # and scores above are equal exactly)
+                    np.testing.assert_allclose(
+                        np.stack(x.ctrls), np.stack(y.ctrls), rtol=0, atol=1e-6
+                    )
                 steps += len(x.executed)
     assert steps > 0  # something was executed
 

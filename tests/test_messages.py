@@ -1,6 +1,7 @@
 """What the console script says when things go wrong: `check` on hand-edited results, signals,
 file-system errors, a bad environment. Each ends with one line and the documented exit code."""
 
+import contextlib
 import copy
 import errno
 import json
@@ -173,6 +174,31 @@ def test_a_signal_ends_the_command_saying_what_is_done(tmp_path, sig, code, igno
         r"run the same command again to resume\n",
         res.stderr,
     ), res.stderr
+
+
+def test_a_signal_whose_exception_python_swallowed_still_ends_the_command():
+    import threading
+    import time
+    import types
+
+    from symjax.failures import Interrupted, held_back, raise_on_signals, restore_signals
+
+    hooks = sys.unraisablehook, threading.excepthook  # held_back leaves its own on an exception
+    old = raise_on_signals()
+    try:
+        for context in (held_back, contextlib.nullcontext):  # the command's hook, and Python's
+            # the handler raised inside a finaliser: Python reports the exception and goes on
+            report = types.SimpleNamespace(
+                exc_type=Interrupted, exc_value=Interrupted(15), exc_traceback=None,
+                err_msg=None, object=None,
+            )  # fmt: skip
+            with pytest.raises(Interrupted) as caught, context():
+                sys.unraisablehook(report)
+                time.sleep(1)  # the main thread's next check raises it
+            assert caught.value.signum == signal.SIGTERM
+    finally:
+        restore_signals(old, exiting=False)
+        sys.unraisablehook, threading.excepthook = hooks
 
 
 # --- the environment: named, with what to set, before anything imports on it ----------------
