@@ -235,12 +235,9 @@ def held_back():
         held.append("".join(traceback.format_exception(a.exc_type, a.exc_value, a.exc_traceback)))
 
     def unraisable_hook(u) -> None:
-        if not interrupt_again(u.exc_value):
-            held.append(
-                "".join(traceback.format_exception(u.exc_type, u.exc_value, u.exc_traceback))
-            )
+        held.append("".join(traceback.format_exception(u.exc_type, u.exc_value, u.exc_traceback)))
 
-    threading.excepthook, sys.unraisablehook = thread_hook, unraisable_hook
+    threading.excepthook, sys.unraisablehook = thread_hook, _unraisable(unraisable_hook)
     yield  # an exception here leaves everything held back
     threading.excepthook, sys.unraisablehook = hooks
     for name in _LOGGERS:

@@ -173,11 +173,17 @@ def seed_report(
     every interaction of the dataset). With fit (the training rows): the layout floor
     (`layout_floor_cm`, cells fitted on those rows) overall and per object, and the share of
     rows idx in cells no training row holds."""
-    pred, zo, za = tr.predict(ds.arrays["depth"][idx], ds.arrays["actions"][idx])
+    a = ds.arrays
+    pred, zo, za = tr.predict(a["depth"][idx], a["actions"][idx])
+    target = a["effects"][idx]
+    obj, prim = a["object"][idx], a["primitive"][idx]
     if fit is not None:
-        _, zo_fit, za_fit = tr.predict(ds.arrays["depth"][fit], ds.arrays["actions"][fit])
-    target = ds.arrays["effects"][idx]
-    obj, prim = ds.arrays["object"][idx], ds.arrays["primitive"][idx]
+        _, zo_fit, za_fit = tr.predict(a["depth"][fit], a["actions"][fit])
+        fit_effects, fit_prim = a["effects"][fit][..., :3], a["primitive"][fit]
+        # hand-made action cells (primitive x direction sector), the same for every seed
+        n_hand = len(PRIMITIVES) * GAP_DIRECTIONS
+        hand_fit = cells(fit_prim, a["params"][fit], GAP_DIRECTIONS, 1)
+        hand = cells(prim, a["params"][idx], GAP_DIRECTIONS, 1)
     s_a = tr.cfg.model.s_a
     k = tr.cfg.train.stage1_action_bits
     by_object = lambda v: {n: float(v[obj == j].mean()) for j, n in enumerate(ds.objects)  # noqa: E731
@@ -211,34 +217,23 @@ def seed_report(
             }
         )
         if fit is not None:
-            fit_cells = (np.asarray(bits_to_int(zo_fit[s])) * 2**s_a
-                         + np.asarray(bits_to_int(za_fit[s])))  # fmt: skip
+            zo_f, za_f = np.asarray(bits_to_int(zo_fit[s])), np.asarray(bits_to_int(za_fit[s]))
             floor, unseen = layout_floor_cm(
-                fit_cells, ds.arrays["effects"][fit][..., :3], zo_s * 2**s_a + za_s, target[..., :3]
+                zo_f * 2**s_a + za_f, fit_effects, zo_s * 2**s_a + za_s, target[..., :3]
             )
-            # the same floor with hand-made action cells in place of z_a: what action codes that
-            # split each primitive by direction alone would give with this seed's object symbols
-            a = ds.arrays
-            hand_fit = cells(a["primitive"][fit], a["params"][fit], GAP_DIRECTIONS, 1)
-            hand = cells(prim, a["params"][idx], GAP_DIRECTIONS, 1)
-            n_cells = len(PRIMITIVES) * GAP_DIRECTIONS
-            action_floor, _ = layout_floor_cm(
-                np.asarray(bits_to_int(zo_fit[s])) * n_cells + hand_fit,
-                ds.arrays["effects"][fit][..., :3], zo_s * n_cells + hand, target[..., :3],
-            )  # fmt: skip
+            # the same floor with the hand-made action cells in place of z_a: what action codes
+            # that split each primitive by direction alone would give with these object symbols
+            direction_floor, _ = layout_floor_cm(
+                zo_f * n_hand + hand_fit, fit_effects, zo_s * n_hand + hand, target[..., :3]
+            )
             out[-1] |= {
                 "layout_floor_cm": float(floor.mean()),
                 "layout_floor_by_object_cm": by_object(floor),
                 "layout_unseen_cells": unseen,
-                "direction_floor_cm": float(action_floor.mean()),
-                "direction_resultant": direction_resultant(
-                    np.asarray(bits_to_int(za_fit[s])),
-                    ds.arrays["primitive"][fit],
-                    ds.arrays["params"][fit],
-                ),  # on the training rows: a handful of rows per code would read as sharp
-                "start_r2": start_r2(
-                    np.asarray(bits_to_int(za_fit[s])), a["primitive"][fit], a["init_pos"][fit]
-                ),
+                "direction_floor_cm": float(direction_floor.mean()),
+                # on the training rows: a handful of rows per code would read as sharp
+                "direction_resultant": direction_resultant(za_f, fit_prim, a["params"][fit]),
+                "start_r2": start_r2(za_f, fit_prim, a["init_pos"][fit]),
             }
     return out
 

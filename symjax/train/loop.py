@@ -45,8 +45,8 @@ def stage_masks(cfg: Config, stage: int) -> tuple[jax.Array, jax.Array]:
     s_a, k = cfg.model.s_a, cfg.train.stage1_action_bits
     if stage == 1:
         return jnp.array([1.0] * k + [0.0] * (s_a - k)), jnp.array(FORCE_CONTACT)
-    w = cfg.train.stage2_force_weight
-    return jnp.ones(s_a), jnp.array(ALL_CHANNELS) * jnp.array((1.0,) * 3 + (w,) * 4)
+    w = cfg.train.stage2_force_weight  # 1: ALL_CHANNELS
+    return jnp.ones(s_a), jnp.array((1.0,) * 3 + (w,) * 4)  # position xyz; force xyz, contact
 
 
 def stopped(cfg: Config, since_best: np.ndarray) -> bool:
