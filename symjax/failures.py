@@ -6,7 +6,6 @@ from __future__ import annotations
 import _thread
 import contextlib
 import errno
-import json
 import logging
 import os
 import platform
@@ -16,6 +15,8 @@ import sys
 import threading
 import traceback
 from pathlib import Path
+
+from symjax.io import read_json
 
 # MUJOCO_GL values mujoco accepts (mujoco/rendering/classic/gl_context.py), by system
 _GL = (
@@ -179,10 +180,10 @@ def finished(command: str | None, out: str | None) -> str:
     try:
         out_path = Path(out) if out else None
         if command == "collect" and out_path and (out_path / "manifest.json").exists():
-            m = json.loads((out_path / "manifest.json").read_text())
+            m = read_json(out_path / "manifest.json")
             return f"{len(m['shards'])} of {len(m['plan'])} shards are written in {out}; {again}"
         if command == "reproduce" and out_path and (out_path / "stages.json").exists():
-            state = json.loads((out_path / "stages.json").read_text())
+            state = read_json(out_path / "stages.json")
             done = [s for s, d in state.items() if isinstance(d, dict) and d.get("done")]
             return f"stages done in {out}: {', '.join(done) or 'none'}; {again}"
         if command == "train" and out_path:
