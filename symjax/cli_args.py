@@ -102,10 +102,13 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
                               "their 95 %% intervals (exit 1 when some do)")),
     ], dict(description=CHECK_TEXT)),
     # runs/bench, never over the committed results/bench
-    ("bench", "measure speed on this machine -> runs/bench/<machine>.json (eval: eval.json)",
+    ("bench", "measure speed on this machine -> runs/bench/<machine>.json (eval: eval.json, "
+     "stages: stages_<counts>.json)",
      "runs/bench", [
-        (("what",), dict(choices=["collect", "train", "plan", "eval", "all"], help="eval: "
-                         "episodes/s of the tasks stage, per-scene against stage batching")),
+        (("what",), dict(choices=["collect", "train", "plan", "eval", "stages", "all"],
+                         help="eval: episodes/s of the tasks stage, per-scene against stage "
+                         "batching; stages: the tasks, oracle and fewshot stages' time on an "
+                         "agent under --counts' tests")),
         (("--machine",), dict(default=None, help="name for the JSON file (default: derived)")),
         (("--batches",), dict(type=int, nargs="+", default=None)),
         (("--backends",), dict(nargs="+", default=None, choices=["cpu", "mjx", "mjx-warp"])),
@@ -114,7 +117,10 @@ COMMANDS: list[tuple[str, str, str | None, list[Flag], dict]] = [
                             "eval: agent folder (default: results/quick/plan/agent)")),
         (("--tests",), dict(type=int, default=None, help="eval: tests per object and task "
                             "(default: the agent's config)")),
-        (("--data",), dict(default=None, help="plan: dataset to train a missing agent on")),
+        (("--data",), dict(default=None, help="plan: dataset to train a missing agent on; "
+                           "stages: the agent's dataset (the oracle rows)")),
+        (("--counts",), dict(default="paper", choices=["debug", "quick", "paper"],
+                             help="stages: the preset whose tests, runs and ceiling to run")),
         (("--naive-tests",), dict(type=int, default=30, help="plan: tests for the naive A*")),
         (("--results",), dict(default=None, help="all: a results.json whose timing_s to add")),
     ], {}),

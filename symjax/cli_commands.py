@@ -264,7 +264,7 @@ def bench(args, cfg: Config) -> None:
         args.what, cfg, Path(args.out), machine=args.machine, batches=args.batches,
         backends=args.backends, dataset=not args.sweep_only, agent=args.agent, data=args.data,
         naive_tests=args.naive_tests, results=args.results, progress=not args.quiet,
-        tests=args.tests,
+        tests=args.tests, counts=args.counts,
     )  # fmt: skip
     print(res["markdown"])
 

@@ -88,3 +88,62 @@ def test_cli_bench_eval(small_agent, tmp_path):
         for p in res[mode]["passes"]:  # the physics is timed inside the pass and counted
             assert 0 < p["physics_s"] < p["s"] and p["physics_steps"] > 0
     assert "physics alone" in res["markdown"]
+
+
+def test_an_engine_whose_tests_have_all_ended_runs_no_physics():
+    """When every test on one engine has ended while another engine's go on, that engine is not
+    called (an empty batch is not a physics run)."""
+    from types import SimpleNamespace
+
+    from symjax.act.execute import _step_physics
+
+    class Refuses:
+        def run(self, *args, **kwargs):
+            raise AssertionError("an engine with no active test was run")
+
+    scene = SimpleNamespace(home_qpos=lambda: np.zeros(15), obj_qpos=8, target_qpos=None)
+    jobs = [SimpleNamespace(scene=scene, engine=Refuses(), which=0)]
+    qpos = [np.zeros((3, 15))]
+    ctrl_of_another_engine = {(1, 0): np.zeros((65, 7), np.float32)}
+    _step_physics(jobs, [0], [[None] * 3], qpos, {}, ctrl_of_another_engine, idle=False)
+
+
+# slow (~40 s: the three evaluation stages of the debug run)
+@pytest.mark.slow
+def test_cli_bench_stages(debug_run, tmp_path):
+    """`symjax bench stages` through the console script: the debug agent under the debug counts
+    runs every evaluation stage; the episodes are the stages' own test records."""
+    cfg, root, _, _ = debug_run
+    out = tmp_path / "bench"
+    cmd = ["symjax", "bench", "stages", "--agent", str(root / "t2" / "agent"), "--data",
+           str(root / "ds"), "--counts", "debug", "--out", str(out), "--quiet"]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((out / "stages_debug.json").read_text())
+    p = cfg.plan
+    tests = 2 * p.tests_per_object * p.runs  # both tasks
+    st = res["stages"]
+    assert st["tasks"]["episodes"] == {"ours": tests * len(p.task_objects)}
+    assert st["fewshot"]["episodes"] == {m: tests * len(p.novel_objects) for m in ("ours", "visual")}
+    assert st["oracle"]["episodes"]["ik"] == tests * len(p.task_objects)
+    assert all(s["s"] > 0 and s["physics_steps"] > 0 for s in st.values())
+    assert res["total_s"] == pytest.approx(sum(s["s"] for s in st.values()))
+
+
+def test_cli_bench_stages_refuses_without_the_agents_data(tmp_path):
+    cmd = ["symjax", "bench", "stages", "--out", str(tmp_path), "--quiet"]
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert r.returncode != 0
+    assert r.stderr.strip().splitlines() == [
+        "symjax bench: error: bench stages needs --data: the dataset the agent was trained on"
+    ]
+
+
+def test_bench_stages_refuses_a_dataset_of_other_settings(debug_cfg):
+    from symjax.bench.stages import BenchError, _same_data
+
+    d = debug_cfg.to_dict()
+    _same_data(debug_cfg, {"config": {"sim": d["sim"], "collect": d["collect"]}}, "ds")
+    other = dict(d["sim"], timestep=0.001)
+    with pytest.raises(BenchError, match="other sim settings"):
+        _same_data(debug_cfg, {"config": {"sim": other, "collect": d["collect"]}}, "ds")

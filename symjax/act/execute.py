@@ -273,6 +273,8 @@ def _step_physics(jobs, members, episodes, qpos, steps, ctrl, idle: bool) -> Non
     start, full, which = np.concatenate(starts), np.concatenate(fulls), np.concatenate(which)
     keys = [(j, i) for j in members for i in range(len(qpos[j]))]
     run = np.array([idle or key in ctrl for key in keys])
+    if not run.any():  # every test of this engine's jobs has ended
+        return
     start, full, which = start[run], full[run], which[run]
     ran = [key for key, r in zip(keys, run, strict=True) if r]
     row = {key: r for r, key in enumerate(ran)}  # (job, test) -> its row in this run

@@ -12,7 +12,7 @@ from symjax.bench.collect import bench_collect, bench_dataset, machine_name
 from symjax.config import Config
 from symjax.io import read_json, write_json
 
-SECTIONS = ("collect", "train", "plan", "eval", "all")
+SECTIONS = ("collect", "train", "plan", "eval", "stages", "all")
 EVAL_AGENT = "results/quick/plan/agent"  # the shipped agent: what `bench eval` times by default
 STAGES = ("collect", "train", "cnmp", "plan", "execute", "total")
 
@@ -187,10 +187,12 @@ def run_bench(
     results: str | Path | None = None,
     progress: bool = False,
     tests: int | None = None,
+    counts: str = "paper",
 ) -> dict:
     """Measure `what` (collect | train | plan | all) and merge it into out/<machine>.json, keeping
     the sections not measured this time; rewrite out/<machine>.md from the merged result.
-    `eval` writes out/eval.json alone (`agent`, `tests` per object and task)."""
+    `eval` writes out/eval.json alone (`agent`, `tests` per object and task); `stages` writes
+    out/stages_<counts>.json alone (`agent`, its dataset `data`, preset `counts`' tests)."""
     import jax
 
     from symjax.sim.backends import resolve_backend
@@ -206,6 +208,17 @@ def run_bench(
         res |= {"machine": machine or machine_name(), "cpus": os.cpu_count()}
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "eval.json", res, default=float)
+        return res
+    if what == "stages":
+        from symjax.bench.stages import bench_stages
+
+        if data is None:
+            raise ValueError("bench stages needs --data: the dataset the agent was trained on")
+        backend = resolve_backend(cfg.collect.backend)
+        res = bench_stages(agent or EVAL_AGENT, data, counts, backend, progress=progress)
+        res |= {"machine": machine or machine_name()}
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / f"stages_{counts}.json", res, default=float)
         return res
     machine = machine or machine_name()
     gpu = resolve_backend("auto") == "mjx"
