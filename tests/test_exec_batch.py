@@ -124,7 +124,8 @@ def test_cli_bench_stages(debug_run, tmp_path):
     tests = 2 * p.tests_per_object * p.runs  # both tasks
     st = res["stages"]
     assert st["tasks"]["episodes"] == {"ours": tests * len(p.task_objects)}
-    assert st["fewshot"]["episodes"] == {m: tests * len(p.novel_objects) for m in ("ours", "visual")}
+    novel = tests * len(p.novel_objects)
+    assert st["fewshot"]["episodes"] == {"ours": novel, "visual": novel}
     assert st["oracle"]["episodes"]["ik"] == tests * len(p.task_objects)
     assert all(s["s"] > 0 and s["physics_steps"] > 0 for s in st.values())
     assert res["total_s"] == pytest.approx(sum(s["s"] for s in st.values()))

@@ -1,6 +1,6 @@
-"""`symjax bench stages`: wall time of the evaluation stages (tasks, oracle, fewshot) on a given
-agent under another preset's test counts (tests, runs, A* budget, simulator ceiling), e.g. a quick agent
-doing the paper preset's evaluation work on a CPU; the stage outputs go to a scratch folder."""
+"""`symjax bench stages`: wall time of the evaluation stages (tasks, oracle, fewshot) on an agent
+under another preset's test counts (tests, runs, A* budget, simulator ceiling), e.g. a quick
+agent doing the paper preset's evaluation work on a CPU; the outputs go to a scratch folder."""
 
 from __future__ import annotations
 
