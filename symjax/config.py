@@ -106,8 +106,12 @@ class CnmpConfig:
     n_targets: int = 8  # query points per sample and step
     lr: float = 1e-3  # Adam(W) learning rate
     weight_decay: float = 0.0  # AdamW's decoupled decay (0: Adam)
-    epochs: int = 300  # passes over the training interactions
+    epochs: int = 300  # passes over the training interactions (imagined ones included)
     batch_size: int = 64  # trajectories per step
+    # imagined demonstrations per seen object: exploration trajectories drawn as the collection
+    # draws them but never executed, labelled with the trained action encoder's symbols
+    # (train/imagined.py); 0: the recorded interactions alone, as the paper
+    imagined: int = 0
     seed: int = 0  # of the initialisation and the context/target draws
     checkpoint_every: int = 50  # epochs between checkpoints
 

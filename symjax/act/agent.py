@@ -31,6 +31,7 @@ from symjax.spread import load_spread, residual_spread, save_spread
 from symjax.train.ckpt import CheckpointError, load_arrays, save_arrays
 from symjax.train.cnmp_loop import train_cnmp
 from symjax.train.data import Norm
+from symjax.train.imagined import imagined
 from symjax.train.inference import Controller, Trained, TrajNorm, build_model
 from symjax.train.loop import train_variant
 
@@ -76,28 +77,34 @@ def build_agent(
     progress: bool = True,
 ) -> Agent:
     """Library of seed `seed_index` (None: `select_seed`; saved to out/library.npz) and a CNMP
-    trained on the training rows with gamma = [z_a, z_o, p_0] from that seed's hard symbols
-    (out/cnmp, resumable)."""
+    trained on the training rows with gamma = [z_a, z_o, p_0] from that seed's hard symbols,
+    and on cfg.cnmp.imagined imagined demonstrations per seen object (train/imagined.py;
+    out/cnmp, resumable)."""
     out = Path(out)
     seed_index = select_seed(trained) if seed_index is None else seed_index
     rows = trained.splits.train
     zo, za, spread = training_symbols(trained, ds, rows, seed_index)  # once, for all three
     library = library_from_symbols(trained, zo, za, cfg.plan.support_threshold, seed_index)
     library.save(out / "library.npz")
-    gammas = gammas_from_symbols(
-        np.asarray(int_to_bits(jnp.asarray(zo), cfg.model.s_o)),
-        np.asarray(int_to_bits(jnp.asarray(za), cfg.model.s_a)),
-        ds.arrays["init_pos"][rows],
-    )
-    controller = train_cnmp(
-        cfg, ds.arrays["actions"][rows], np.asarray(gammas), out / "cnmp", progress=progress
-    )
     obj, prim = ds.arrays["object"][rows], ds.arrays["primitive"][rows]
     seen = {
         n: int(np.bincount(zo[obj == j]).argmax())
         for j, n in enumerate(ds.objects)
         if (obj == j).any()
     }
+    demos = {"actions": ds.arrays["actions"][rows], "z_o": zo, "z_a": za,
+             "init_pos": ds.arrays["init_pos"][rows]}  # fmt: skip
+    if cfg.cnmp.imagined:
+        extra = imagined(cfg, trained, seen, cfg.cnmp.imagined, seed_index)
+        demos = {k: np.concatenate([v, extra[k]]) for k, v in demos.items()}
+    gammas = gammas_from_symbols(
+        np.asarray(int_to_bits(jnp.asarray(demos["z_o"]), cfg.model.s_o)),
+        np.asarray(int_to_bits(jnp.asarray(demos["z_a"]), cfg.model.s_a)),
+        demos["init_pos"],
+    )
+    controller = train_cnmp(
+        cfg, demos["actions"], np.asarray(gammas), out / "cnmp", progress=progress
+    )
     agent = Agent(
         trained, library, controller, seed_index, seen, cfg, action_primitives(za, prim), spread
     )

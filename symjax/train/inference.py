@@ -77,6 +77,24 @@ class Trained:
     def _predict_fn(self):  # compiled once per Trained, not once per call
         return jax.jit(jax.vmap(make_predict_fn(self.graphdef), in_axes=(0, None, None, None)))
 
+    @functools.cached_property
+    def _action_fn(self):
+        graphdef = self.graphdef
+
+        def action_bits(params, rest, actions):
+            return binarize(nnx.merge(graphdef, params, rest).action_encoder(actions))
+
+        return jax.jit(action_bits)
+
+    def action_symbols(self, actions_raw: np.ndarray, seed_index: int = 0, chunk: int = 512):
+        """Integer z_a [N] of raw action trajectories [N, T, 7] through one seed's action
+        encoder alone: what `predict` gives them, without a depth image."""
+        a = (np.asarray(actions_raw, np.float32) - self.norm.action_mean) / self.norm.action_std
+        params = jax.tree.map(lambda x: x[seed_index], self.params)
+        bits = [self._action_fn(params, self.rest, jnp.asarray(a[lo : lo + chunk]))
+                for lo in range(0, len(a), chunk)]  # fmt: skip
+        return np.asarray(bits_to_int(jnp.concatenate(bits)))
+
     def predict(self, depth: np.ndarray, actions_raw: np.ndarray):
         """Effects in physical units [S, N, T, 7] and symbols z_o [S, N, s_o], z_a [S, N, s_a]."""
         fn = self._predict_fn
