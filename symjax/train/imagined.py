@@ -11,9 +11,11 @@ their own (rows from IMAGINED_START of each object), never a recorded interactio
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
-from symjax.config import Config
+from symjax.config import Config, SimConfig
 from symjax.sim.explore import plan_interactions, row_seeds
 from symjax.sim.scene import build_scene
 from symjax.train.inference import Trained
@@ -28,10 +30,20 @@ def imagined(
     the dataset's objects) -> {"actions" [N, T, 7], "z_o" [N], "z_a" [N], "init_pos" [N, 3]}."""
     parts: dict[str, list] = {"actions": [], "z_o": [], "z_a": [], "init_pos": []}
     for j, (name, z_o) in enumerate(seen.items()):
-        seeds = row_seeds(cfg.collect.seed, j, IMAGINED_START, IMAGINED_START + n)
-        plan = plan_interactions(build_scene(name), cfg.sim, seeds)
-        parts["actions"].append(plan["ctrl"])
-        parts["z_a"].append(trained.action_symbols(plan["ctrl"], seed_index))
+        ctrl, init_pos = trajectories(cfg.sim, cfg.collect.seed, j, name, n)
+        parts["actions"].append(ctrl)
+        parts["z_a"].append(trained.action_symbols(ctrl, seed_index))
         parts["z_o"].append(np.full(n, z_o, np.int64))
-        parts["init_pos"].append(plan["init_pos"])
+        parts["init_pos"].append(init_pos)
     return {k: np.concatenate(v) for k, v in parts.items()}
+
+
+@functools.lru_cache(maxsize=16)
+def trajectories(sim: SimConfig, seed: int, j: int, name: str, n: int):
+    """(ctrl [n, T, 7], init_pos [n, 3]) of object `name`'s (dataset index j) imagined rows,
+    read-only: computed once per process (the ablation's agents label the same ones)."""
+    seeds = row_seeds(seed, j, IMAGINED_START, IMAGINED_START + n)
+    plan = plan_interactions(build_scene(name), sim, seeds)
+    for a in (plan["ctrl"], plan["init_pos"]):
+        a.flags.writeable = False
+    return plan["ctrl"], plan["init_pos"]
