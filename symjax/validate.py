@@ -112,6 +112,7 @@ def check_values(cfg: Config) -> None:
                     ("train.usage_stage2", t.usage_stage2),
                     ("train.stage2_force_weight", t.stage2_force_weight),
                     ("cnmp.weight_decay", cfg.cnmp.weight_decay),
+                    ("cnmp.imagined", cfg.cnmp.imagined),
                     ("dp.steps_per_epoch", d.steps_per_epoch)):  # fmt: skip
         if not (np.isfinite(v) and v >= 0):
             raise ConfigError(f"{name} must be >= 0, got {v}")

@@ -129,6 +129,9 @@ def test_cli_bench_stages(debug_run, tmp_path):
     assert st["oracle"]["episodes"]["ik"] == tests * len(p.task_objects)
     assert all(s["s"] > 0 and s["physics_steps"] > 0 for s in st.values())
     assert res["total_s"] == pytest.approx(sum(s["s"] for s in st.values()))
+    kept = out / "stages_debug"  # the stages' own outputs, beside the timing
+    for name in ("results.json", "oracle_results.json", "fewshot_results.json"):
+        assert (kept / name).is_file()
 
 
 def test_cli_bench_stages_refuses_without_the_agents_data(tmp_path):

@@ -62,3 +62,13 @@ def test_build_agent_trains_the_cnmp_on_recorded_and_imagined_rows(debug_run, tm
     n = len(trained.splits.train) + 4 * len(ds.objects)
     ((a, g),) = seen_shapes
     assert a == (n, cfg.sim.T, 7) and g[0] == n
+
+
+def test_a_negative_imagined_count_is_refused(debug_cfg):
+    import pytest
+
+    from symjax.validate import ConfigError, check_values
+
+    cfg = dataclasses.replace(debug_cfg, cnmp=dataclasses.replace(debug_cfg.cnmp, imagined=-1))
+    with pytest.raises(ConfigError, match=r"cnmp.imagined must be >= 0, got -1"):
+        check_values(cfg)

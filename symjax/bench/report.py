@@ -192,7 +192,8 @@ def run_bench(
     """Measure `what` (collect | train | plan | all) and merge it into out/<machine>.json, keeping
     the sections not measured this time; rewrite out/<machine>.md from the merged result.
     `eval` writes out/eval.json alone (`agent`, `tests` per object and task); `stages` writes
-    out/stages_<counts>.json alone (`agent`, its dataset `data`, preset `counts`' tests)."""
+    out/stages_<counts>.json alone (`agent`, its dataset `data`, preset `counts`' tests) and the
+    stages' outputs into out/stages_<counts>/."""
     import jax
 
     from symjax.sim.backends import resolve_backend
@@ -215,7 +216,9 @@ def run_bench(
         if data is None:
             raise ValueError("bench stages needs --data: the dataset the agent was trained on")
         backend = resolve_backend(cfg.collect.backend)
-        res = bench_stages(agent or EVAL_AGENT, data, counts, backend, progress=progress)
+        keep = out / f"stages_{counts}"
+        res = bench_stages(agent or EVAL_AGENT, data, counts, backend, progress=progress, keep=keep)
+        res["outputs"] = str(keep)
         res |= {"machine": machine or machine_name()}
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / f"stages_{counts}.json", res, default=float)

@@ -1,6 +1,7 @@
 """`symjax bench stages`: wall time of the evaluation stages (tasks, oracle, fewshot) on an agent
 under another preset's test counts (tests, runs, A* budget, simulator ceiling), e.g. a quick
-agent doing the paper preset's evaluation work on a CPU; the outputs go to a scratch folder."""
+agent doing the paper preset's evaluation work on a CPU; the stages' outputs are kept in a folder
+of their own (`keep`) or a scratch one."""
 
 from __future__ import annotations
 
@@ -53,11 +54,15 @@ def _episodes(path: Path) -> dict:
 
 
 def bench_stages(agent_dir: str | Path, data_dir: str | Path, counts: str = "paper",
-                 backend: str = "cpu", stages=STAGES, progress: bool = False) -> dict:  # fmt: skip
+                 backend: str = "cpu", stages=STAGES, progress: bool = False,
+                 keep: str | Path | None = None) -> dict:  # fmt: skip
     """Each of `stages` once, in this process and in order, with the agent of `agent_dir` and
-    the test counts of preset `counts`; the dataset (for the oracle rows) must be the agent's."""
+    the test counts of preset `counts`; the dataset (for the oracle rows) must be the agent's.
+    keep: the folder the stages write their results and test records into (None: a scratch
+    folder, removed after)."""
     from symjax.api import load
     from symjax.data.dataset import load_dataset
+    from symjax.io import read_json
     from symjax.sim.engine_base import physics_totals
     from symjax.stages import oracle, table2, table3
 
@@ -71,18 +76,22 @@ def bench_stages(agent_dir: str | Path, data_dir: str | Path, counts: str = "pap
         "oracle": lambda out: oracle.main(cfg, ds, la.agent, out, backend, progress),
         "fewshot": lambda out: table3.main(cfg, la.agent, out, backend, progress=progress),
     }
-    res: dict = {"agent": str(agent_dir), "agent_preset": la.cfg.preset, "counts": counts,
+    sealed = read_json(Path(agent_dir) / "agent.json").get("sha256")  # which agent it was
+    res: dict = {"agent": str(agent_dir), "agent_sha256": sealed,
+                 "agent_preset": la.cfg.preset, "counts": counts,
                  "backend": backend, "cpus": os.cpu_count(), "load_avg_1m": os.getloadavg()[0],
                  "plan": dataclasses.asdict(cfg.plan), "ceiling": dataclasses.asdict(cfg.ceiling),
                  "stages": {}}  # fmt: skip
-    with tempfile.TemporaryDirectory(prefix="symjax-bench-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="symjax-bench-") as scratch:
+        where = Path(keep) if keep is not None else Path(scratch)
+        where.mkdir(parents=True, exist_ok=True)
         for name in stages:
             phys0, steps0 = physics_totals()
             t0 = time.perf_counter()
-            run[name](Path(tmp))
+            run[name](where)
             seconds = time.perf_counter() - t0
             phys, steps = (b - a for a, b in zip((phys0, steps0), physics_totals(), strict=True))
-            eps = _episodes(Path(tmp) / TESTS[name])
+            eps = _episodes(where / TESTS[name])
             res["stages"][name] = {"s": seconds, "episodes": eps, "physics_s": phys,
                                    "physics_steps": steps}  # fmt: skip
     res["total_s"] = sum(s["s"] for s in res["stages"].values())
