@@ -24,7 +24,7 @@ def test_imagined_rows_are_new_exploration_trajectories_with_the_objects_symbol(
 
     cfg, _, ds, agent = debug_run
     seen = agent.seen_symbols
-    out = imagined(cfg, agent.trained, seen, 6, agent.seed_index)
+    out = imagined(cfg, agent.trained, ds.objects, seen, 6, agent.seed_index)
     n = 6 * len(seen)
     assert out["actions"].shape == (n, cfg.sim.T, 7) and out["init_pos"].shape == (n, 3)
     np.testing.assert_array_equal(out["z_o"], np.repeat(list(seen.values()), 6))
@@ -37,7 +37,7 @@ def test_imagined_rows_are_new_exploration_trajectories_with_the_objects_symbol(
     # never a recorded interaction: every imagined trajectory differs from every recorded one
     gap = np.abs(out["actions"][:, None] - ds.arrays["actions"][None]).max(axis=(2, 3))
     assert gap.min() > 1e-3
-    again = imagined(cfg, agent.trained, seen, 6, agent.seed_index)
+    again = imagined(cfg, agent.trained, ds.objects, seen, 6, agent.seed_index)
     np.testing.assert_array_equal(again["actions"], out["actions"])  # seeded
 
 

@@ -95,7 +95,7 @@ def build_agent(
     demos = {"actions": ds.arrays["actions"][rows], "z_o": zo, "z_a": za,
              "init_pos": ds.arrays["init_pos"][rows]}  # fmt: skip
     if cfg.cnmp.imagined:
-        extra = imagined(cfg, trained, seen, cfg.cnmp.imagined, seed_index)
+        extra = imagined(cfg, trained, ds.objects, seen, cfg.cnmp.imagined, seed_index)
         demos = {k: np.concatenate([v, extra[k]]) for k, v in demos.items()}
     gammas = gammas_from_symbols(
         np.asarray(int_to_bits(jnp.asarray(demos["z_o"]), cfg.model.s_o)),

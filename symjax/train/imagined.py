@@ -24,13 +24,14 @@ IMAGINED_START = 5_000_000  # first row index of an object's imagined seeds (1e7
 
 
 def imagined(
-    cfg: Config, trained: Trained, seen: dict[str, int], n: int, seed_index: int = 0
+    cfg: Config, trained: Trained, objects, seen: dict[str, int], n: int, seed_index: int = 0
 ) -> dict[str, np.ndarray]:
-    """n imagined demonstrations per object of `seen` ({name: its object symbol}, in the order of
-    the dataset's objects) -> {"actions" [N, T, 7], "z_o" [N], "z_a" [N], "init_pos" [N, 3]}."""
+    """n imagined demonstrations per object of `seen` ({name: its object symbol}); `objects`:
+    the dataset's objects, whose index in it seeds an object's rows (as the collection's) ->
+    {"actions" [N, T, 7], "z_o" [N], "z_a" [N], "init_pos" [N, 3]}."""
     parts: dict[str, list] = {"actions": [], "z_o": [], "z_a": [], "init_pos": []}
-    for j, (name, z_o) in enumerate(seen.items()):
-        ctrl, init_pos = trajectories(cfg.sim, cfg.collect.seed, j, name, n)
+    for name, z_o in seen.items():
+        ctrl, init_pos = trajectories(cfg.sim, cfg.collect.seed, list(objects).index(name), name, n)
         parts["actions"].append(ctrl)
         parts["z_a"].append(trained.action_symbols(ctrl, seed_index))
         parts["z_o"].append(np.full(n, z_o, np.int64))
