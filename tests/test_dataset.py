@@ -106,6 +106,9 @@ def test_different_config_refused(tmp_path):
     other["T"] = 6
     with pytest.raises(DatasetError, match="'T'"):
         DatasetWriter(tmp_path, other)
+    # a dataset of other tool paths (no version recorded: those before versions were)
+    with pytest.raises(DatasetError, match="'primitives' differs .existing None, new 2"):
+        DatasetWriter(tmp_path, base() | {"primitives": 2})
 
 
 def test_stray_temp_file_removed(tmp_path):

@@ -50,6 +50,32 @@ def test_push_moves_the_cube_20cm_in_the_commanded_direction(sim_cfg):
     assert np.abs(rec["positions"][:, :, 2].max(1) - rec["positions"][:, 0, 2]).max() < 0.01
 
 
+def _up_in_body(quat: np.ndarray) -> np.ndarray:
+    """World up in body coordinates [B, 3] (the third row of each rotation), so a turn about the
+    vertical leaves it unchanged and only tipping moves it."""
+    w, x, y, z = quat.T
+    return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], 1)
+
+
+def test_pushes_leave_the_tall_block_standing(sim_cfg):
+    """block_z (15 cm tall, 5 cm across) pushed in 12 directions: the tool passes over it above
+    its top and backs off before lifting, so it is not dragged over on the way in or out. A tip
+    is a turn of 90 degrees; 30 separates it from the few degrees a push rocks the block."""
+    scene = build_scene("block_z")
+    dirs = np.linspace(0, 2 * np.pi, 12, endpoint=False) + 0.1
+    pos = jnp.array([0.65, 0.0, scene.rest_z])
+    traj = jax.vmap(primitive_trajectory, in_axes=(None, None, None, 0, None, None))
+    ctrl, _ = traj(pos, jnp.asarray(scene.half_extent), PUSH, jnp.asarray(dirs), 0.12, sim_cfg.T)
+    qpos = np.stack([scene.home_qpos(np.asarray(pos))] * len(dirs))
+    roll = simulate_cpu(scene, qpos, np.asarray(ctrl), sim_cfg.n_sub)
+    q = scene.obj_qpos
+    cos = np.sum(_up_in_body(qpos[:, q + 3 : q + 7]) * _up_in_body(roll.qpos[:, q + 3 : q + 7]), 1)
+    tilt = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    assert (tilt > 30).sum() <= 1, tilt.round(0)
+    moved = np.linalg.norm(roll.qpos[:, q : q + 2] - qpos[:, q : q + 2], axis=1)
+    assert np.median(moved) > 0.15  # and it was pushed
+
+
 @pytest.mark.parametrize(
     "name, grasp, lifts",
     [

@@ -21,6 +21,7 @@ from symjax.sim.backends import make_engine, resolve_backend
 from symjax.sim.explore import plan_interactions, record, row_seeds
 from symjax.sim.objects import ObjectError
 from symjax.sim.primitives import N_PARAMS
+from symjax.sim.primitives import VERSION as PRIMITIVES_VERSION
 from symjax.sim.scene import build_scene, check_mjx, file_hashes
 from symjax.validate import check_fits, machine_memory
 
@@ -129,6 +130,7 @@ def collect(cfg: Config, out: str | Path, progress: bool = True) -> dict:
             "plan": [[i, scenes[j].name, hi - lo] for i, j, lo, hi in plan],
             "T": cfg.sim.T,
             "K": N_PARAMS,
+            "primitives": PRIMITIVES_VERSION,
             "software": software_versions(),
         },
     )

@@ -33,7 +33,7 @@ ARRAY_SPECS: dict[str, tuple[str, tuple]] = {
     "seed": ("int64", ()),
 }
 # Keys that decide whether an existing directory holds the same dataset as a new writer.
-_IDENTITY_KEYS = ("schema_version", "objects", "files", "plan", "T", "K", "config")
+_IDENTITY_KEYS = ("schema_version", "objects", "files", "plan", "T", "K", "primitives", "config")
 _RESERVED_KEYS = ("schema_version", "shards", "complete")
 
 

@@ -14,8 +14,15 @@ from symjax.sim.scene import GRIPPER_CLOSED, GRIPPER_OPEN, Q_HOME
 
 PUSH, PICK_X, PICK_Y = 0, 1, 2
 PRIMITIVES = ("push", "pick_place_x", "pick_place_y")
+# the tool paths' version, recorded in every dataset's manifest: a dataset of other paths is
+# never resumed as if it were this one's (2: pushes pass over the object and back off first)
+VERSION = 2
 N_PARAMS = 4  # params[K]: direction (rad), lift height (m), tool yaw (rad), max IK residual (m)
 PUSH_HEIGHT = 0.055  # TCP height while pushing: pad bottoms 1 cm above the table
+TALL = 0.10  # objects taller than this (m) are pushed with the pads 1 cm higher
+TALL_PUSH_HEIGHT = 0.065
+CLEARANCE = 0.10  # the tool moves over an object this far above its top (m)
+RETREAT = 0.03  # after a push the tool backs off this far before it lifts (m)
 PAD_HALF = 0.02  # half-size of the closed pads along the push direction
 SAFE_HEIGHT = 0.25
 # keyframes on a 0..1 clock (x (T - 1) control points); both primitives have 11 so they stack
@@ -53,21 +60,26 @@ def push_keyframes(p: jax.Array, half: jax.Array, direction: jax.Array, distance
     reach = jnp.abs(u[0]) * half[0] + jnp.abs(u[1]) * half[1] + PAD_HALF  # TCP-to-centre at contact
     start = p + (-(reach + 0.04)) * u
     end = p + (distance - reach) * u
-    z = lambda xy, h: jnp.array([xy[0], xy[1], h])  # noqa: E731
+    # backing off before lifting and passing high over the object keep the pads from dragging
+    # a tall object over on the way in or out
+    back = end - RETREAT * u
+    over = jnp.maximum(0.15, 2.0 * half[2] + CLEARANCE)
+    h = jnp.where(2.0 * half[2] > TALL, TALL_PUSH_HEIGHT, PUSH_HEIGHT)
+    z = lambda xy, height: jnp.array([xy[0], xy[1], height])  # noqa: E731
     mid = 0.5 * (start + end)
     pos = jnp.stack(
         [
             home,
             home,
-            z(start, 0.15),
-            z(start, PUSH_HEIGHT),
-            z(mid, PUSH_HEIGHT),
-            z(end, PUSH_HEIGHT),
-            z(end, 0.12),
-            z(end, SAFE_HEIGHT),
-            z(end, SAFE_HEIGHT),
-            z(end, SAFE_HEIGHT),
-            z(end, SAFE_HEIGHT),
+            z(start, over),
+            z(start, h),
+            z(mid, h),
+            z(end, h),
+            z(back, h),
+            z(back, over),
+            z(back, SAFE_HEIGHT),
+            z(back, SAFE_HEIGHT),
+            z(back, SAFE_HEIGHT),
         ]
     )
     yaw = wrap_half_pi(direction)  # pad face (tool x) along the push direction
