@@ -165,6 +165,15 @@ def to_markdown(res: dict) -> str:
     return "\n\n".join(parts)
 
 
+def _write_alone(out: Path, name: str, res: dict, machine: str | None) -> dict:
+    """A section that has a file of its own (eval, stages): res with the machine's name, written
+    to out/name."""
+    res = res | {"machine": machine or machine_name()}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / name, res, default=float)
+    return res
+
+
 def read_timing(results: str | Path) -> dict:
     """timing_s of a results.json (`symjax reproduce`), as floats."""
     res = json.loads(Path(results).read_text())
@@ -206,10 +215,7 @@ def run_bench(
         over = {"plan": {"tests_per_object": tests}} if tests else None
         backend = resolve_backend(cfg.collect.backend)
         res = bench_eval(agent or EVAL_AGENT, backend, overrides=over)
-        res |= {"machine": machine or machine_name(), "cpus": os.cpu_count()}
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out / "eval.json", res, default=float)
-        return res
+        return _write_alone(out, "eval.json", res | {"cpus": os.cpu_count()}, machine)
     if what == "stages":
         from symjax.bench.stages import bench_stages
 
@@ -218,11 +224,7 @@ def run_bench(
         backend = resolve_backend(cfg.collect.backend)
         keep = out / f"stages_{counts}"
         res = bench_stages(agent or EVAL_AGENT, data, counts, backend, progress=progress, keep=keep)
-        res["outputs"] = str(keep)
-        res |= {"machine": machine or machine_name()}
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out / f"stages_{counts}.json", res, default=float)
-        return res
+        return _write_alone(out, f"stages_{counts}.json", res | {"outputs": str(keep)}, machine)
     machine = machine or machine_name()
     gpu = resolve_backend("auto") == "mjx"
     path = out / f"{machine}.json"

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import json
 import os
 import tempfile
 import time
@@ -46,11 +45,9 @@ def _same_data(cfg, manifest: dict, where: Path) -> None:
 
 def _episodes(path: Path) -> dict:
     """{method: test records} in a stage's tests JSONL."""
-    n: collections.Counter = collections.Counter()
-    if path.exists():
-        for line in path.read_text().splitlines():
-            n[json.loads(line)["method"]] += 1
-    return dict(n)
+    from symjax.io import read_jsonl
+
+    return dict(collections.Counter(r["method"] for r in read_jsonl(path))) if path.exists() else {}
 
 
 def bench_stages(agent_dir: str | Path, data_dir: str | Path, counts: str = "paper",
