@@ -69,6 +69,34 @@ def test_stages_resume_and_refuse_other_configs(debug_cfg, tmp_path, capsys):
         reproduce(cfg, tmp_path, "cpu", stages=["colect"], progress=False)
 
 
+def test_a_run_made_with_other_mjcf_files_or_tool_paths_is_refused(debug_cfg, tmp_path):
+    from symjax.stages.reproduce import WORLD, StageError, reproduce, world_identity
+
+    cfg = dataclasses.replace(
+        debug_cfg, collect=dataclasses.replace(debug_cfg.collect, backend="cpu")
+    )
+    reproduce(cfg, tmp_path, "cpu", stages=["collect"], progress=False)
+    world = json.loads((tmp_path / WORLD).read_text())
+    assert world == world_identity(cfg)
+    seen, novel = cfg.collect.objects[0], cfg.plan.novel_objects[0]
+    assert {f"object:{seen}", f"object:{novel}", "object:target", "scene.xml"} <= set(
+        world["files"]
+    )
+    # what an edited object file leaves behind: the run's record of it no longer matches
+    edited = {**world, "files": {**world["files"], f"object:{seen}": "0" * 64}}
+    (tmp_path / WORLD).write_text(json.dumps(edited))
+    with pytest.raises(StageError, match=rf"other MJCF files \(object:{seen}\)"):
+        reproduce(cfg, tmp_path, "cpu", stages=["collect"], progress=False)
+    (tmp_path / WORLD).write_text(json.dumps({**world, "primitives": -1}))
+    with pytest.raises(StageError, match="other tool paths"):
+        reproduce(cfg, tmp_path, "cpu", stages=["collect"], progress=False)
+    # finished stages without the record (a folder older than it): nothing to compare with
+    (tmp_path / WORLD).unlink()
+    with pytest.raises(StageError, match="before symjax recorded the MJCF files"):
+        reproduce(cfg, tmp_path, "cpu", stages=["collect"], progress=False)
+    assert not (tmp_path / WORLD).exists()
+
+
 def _results():
     s = {"mean": 4.0, "std": 0.7071067811865476, "runs": [3.5, 4.5]}
     return {

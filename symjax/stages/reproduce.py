@@ -19,6 +19,7 @@ A finished stage is recorded in stages.json with its wall time and is not run ag
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -36,6 +37,7 @@ __all__ = ["STAGES", "StageError", "reproduce"]
 
 # config fields that say how a run is executed, not what it computes
 _EXECUTION_ONLY = ("devices",)
+WORLD = "world.json"  # the MJCF files and tool paths a run's stages simulated
 
 
 def _check_config(cfg: Config, out: Path) -> None:
@@ -56,6 +58,44 @@ def _check_config(cfg: Config, out: Path) -> None:
                 f"{out} holds a run with {first} = {json.dumps(a)}, this call asks for "
                 f"{json.dumps(b)}{more}; use another --out or the run's preset and overrides"
             )
+    write_json(path, new)
+
+
+def world_identity(cfg: Config) -> dict:
+    """What every stage's numbers depend on outside the config: the sha256 of each MJCF file
+    the run simulates (world, arm, seen and novel objects, the stacking target) and the version
+    of the exploration tool paths."""
+    from symjax.sim.objects import MJCF_DIR
+    from symjax.sim.primitives import VERSION
+    from symjax.sim.scene import file_hashes
+
+    files = file_hashes(tuple(cfg.collect.objects) + tuple(cfg.plan.novel_objects))
+    target = (MJCF_DIR / "objects" / "target.xml").read_bytes()
+    files["object:target"] = hashlib.sha256(target).hexdigest()
+    return {"files": files, "primitives": VERSION}
+
+
+def _check_world(cfg: Config, out: Path) -> None:
+    """Refuse to resume into a directory whose finished stages simulated other MJCF files or
+    other tool paths (an edited object, a new push path); record them otherwise."""
+    path = out / WORLD
+    new, old = world_identity(cfg), read_json(path)
+    state = read_json(out / "stages.json") or {}
+    if old is None and any(v.get("done") for v in state.values() if isinstance(v, dict)):
+        raise StageError(
+            f"{out} holds stages finished before symjax recorded the MJCF files they simulated "
+            f"({WORLD}): reproduce into another --out"
+        )
+    if old is not None and old != new:
+        files = sorted(
+            k
+            for k in set(old.get("files", {})) | set(new["files"])
+            if old.get("files", {}).get(k) != new["files"].get(k)
+        )
+        what = f"other MJCF files ({', '.join(files[:4])})" if files else "other tool paths"
+        raise StageError(
+            f"{out} holds a run made with {what} than this checkout's: use another --out"
+        )
     write_json(path, new)
 
 
@@ -117,6 +157,7 @@ def reproduce(
     backend = resolve_backend(backend)
     cfg = dataclasses.replace(cfg, collect=dataclasses.replace(cfg.collect, backend=backend))
     _check_config(cfg, out)
+    _check_world(cfg, out)
     t0 = time.perf_counter()
     run_stages(Run.at(cfg, out, progress), [s for s in STAGES if s in stages])
     results = assemble(cfg, out)
