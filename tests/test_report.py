@@ -135,6 +135,24 @@ def test_report_prints_intervals_do_nothing_and_empty_plans_never_a_zero_std():
     assert "| ours, IK execution (ceiling) |" in md
 
 
+def test_a_baseline_no_better_than_doing_nothing_gets_no_p_value():
+    from symjax.stages.report import render_report
+
+    def dp_row(md: str) -> list[str]:
+        line = next(x for x in md.splitlines() if "| Diffusion Policy (image) |" in x)
+        return [c.strip() for c in line.split("|")]
+
+    res = _results()
+    res["task_pvalues"] = {"task1": {"cube": 0.0123}, "task2": {"cube": 0.0456}}
+    res["task2_success_pct"]["cube"]["diffusion_policy"] = _summary([[0, 0, 0, 0]], True)
+    cells = dp_row(render_report(res, None, None, {"fewshot": res["fewshot"]}))
+    # Task 1: 25.25 cm against 30.75 for doing nothing, compared; Task 2: 0 % as doing nothing
+    assert cells[5] == "0.0123" and cells[8] == "n/c"
+    res["task1_error_cm"]["cube"]["diffusion_policy"] = _summary([[31.0, 32.0, 30.0, 34.0]])
+    cells = dp_row(render_report(res, None, None, {"fewshot": res["fewshot"]}))
+    assert cells[5] == "n/c"
+
+
 def test_checker_accepts_the_interval_keys_and_names_broken_ones():
     from symjax.stages.check import problems
 

@@ -161,6 +161,19 @@ def empty_note(d1: dict | None, d2: dict | None) -> str:
     return "planned nothing in " + ", ".join(f"{k}/{n} {t} tests" for t, k, n in parts)
 
 
+BASELINES = ("diffusion_policy", "dp_lowdim")  # compared with ours only where they act at all
+
+
+def beats_doing_nothing(row: dict | None, nothing: dict | None, key: str) -> bool | None:
+    """Whether a method's summary beats the do-nothing row on one task (Task 1: a smaller mean
+    error; Task 2: a higher success rate); None where either is missing."""
+    if not row or not nothing:
+        return None
+    if key == "task1_error_cm":
+        return row["mean"] < nothing["mean"]
+    return row["mean"] > nothing["mean"]
+
+
 def common_n(res: dict, objs: list[str]) -> int | None:
     """The number of tests behind most cells of the table (printed once, above it)."""
     ns = [d["n"] for o in objs for ms in rows_of(res, o).values() for d in ms.values() if "n" in d]
@@ -179,7 +192,8 @@ def planning_table(title: str, res: dict, objs: list[str]) -> list[str]:
             f"Mean over n = {n} tests (runs × tests per object), its 95 % interval in brackets: "
             "Student t for the error, Wilson score for the success rate. *p*: the row against "
             "ours on the same tests (paired t, McNemar). *do nothing*: every test scored with the "
-            "object left at its start.",
+            "object left at its start. A baseline that does no better than doing nothing on a "
+            "task gets no p (*n/c*): beating it says nothing about ours.",
             "",
         ]
     L += [
@@ -199,13 +213,17 @@ def planning_table(title: str, res: dict, objs: list[str]) -> list[str]:
             pvals = {"diffusion_policy": pv, "visual": vv}.get(m, {})
             if m == "dp_lowdim":  # the low-dim policy's p against ours (report.py)
                 pvals = res.get("dp_lowdim_pvalues", {})
+            p = {}
+            for key, task in zip(KEYS, ("task1", "task2"), strict=True):
+                p[task] = p_value(pvals.get(task, {}).get(o)) if pvals else ""
+                nothing = rows.get("do_nothing", {}).get(key)
+                if m in BASELINES and beats_doing_nothing(rows[m].get(key), nothing, key) is False:
+                    p[task] = "n/c"
             L.append(
                 f"| {o if first else ''} | {label} | {cell(d1, 2, n)} | "
-                f"{'—' if paper1 is None else f'{paper1:.2f}'} | "
-                f"{p_value(pvals.get('task1', {}).get(o)) if pvals else ''} | "
+                f"{'—' if paper1 is None else f'{paper1:.2f}'} | {p['task1']} | "
                 f"{cell(d2, 1, n)} | {'—' if paper2 is None else f'{paper2:.1f}'} | "
-                f"{p_value(pvals.get('task2', {}).get(o)) if pvals else ''} | "
-                f"{empty_note(d1, d2)} |"
+                f"{p['task2']} | {empty_note(d1, d2)} |"
             )
             first = False
     L.append("")
