@@ -142,6 +142,10 @@ class PlanConfig:
     # effect matching's score: "nll" (the demonstrations' likelihood under each symbol's decoded
     # mean and residual spread) or "mse" (distance to the decoded mean alone)
     fewshot_rule: str = "nll"
+    # m of step cost per m of an action's spread (the RMS distance of its recorded position
+    # effects from the decoded ones, for the planned object symbol): A* prefers the actions the
+    # library predicts well. 0: the paper's cost (an agent without a spread plans with 0)
+    risk_weight: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

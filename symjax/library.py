@@ -46,6 +46,10 @@ class EffectLibrary:
     E: np.ndarray
     support: np.ndarray
     threshold: int
+    # [O, A] m: how far the recorded position effects of each pair lie from E (RMS over rows and
+    # time; `spread_distance`); None: not known (a library on its own, an oracle's). Not saved
+    # in library.npz: the agent attaches it from its effect spread.
+    spread: np.ndarray | None = None
 
     def __post_init__(self):
         n_o, n_a = self.support.shape
@@ -53,6 +57,15 @@ class EffectLibrary:
             raise LibraryError(f"E must be [O={n_o}, A={n_a}, T, 3], got {list(self.E.shape)}")
         if not np.isfinite(self.E).all():
             raise LibraryError("the effect library holds NaN or inf")
+        if self.spread is not None and self.spread.shape != (n_o, n_a):
+            raise LibraryError(f"spread must be [O={n_o}, A={n_a}], got {list(self.spread.shape)}")
+
+    def penalty(self, z_o: int, weight: float) -> tuple[float, ...]:
+        """Per action symbol, the step cost (m) A* adds for planning it on z_o: weight x its
+        spread (PlanParams.action_penalty); () when weight is 0 or the spread is not known."""
+        if weight == 0 or self.spread is None:
+            return ()
+        return tuple(float(weight * s) for s in self.spread[z_o])
 
     @property
     def T(self) -> int:
@@ -97,6 +110,14 @@ class EffectLibrary:
                 f"{path}: library format {meta.get('format_version')} is not {FORMAT_VERSION}"
             )
         return cls(E, support, int(meta["threshold"]))
+
+
+def spread_distance(var: np.ndarray, effect_std: np.ndarray) -> np.ndarray:
+    """[O, A] m: the RMS distance of recorded position effects from the decoded ones, from the
+    residual variances var [O, A, 7] in standardised units (`symjax.spread`) and the effects'
+    std [7]."""
+    std = np.asarray(effect_std, np.float64)[:3]
+    return np.sqrt((np.asarray(var, np.float64)[..., :3] * std**2).sum(-1)).astype(np.float32)
 
 
 def library_from_symbols(

@@ -138,6 +138,8 @@ def check_values(cfg: Config) -> None:
             f"plan.bounds x {p.bounds_x} y {p.bounds_y} must contain sim.workspace x "
             f"{s.workspace_x} y {s.workspace_y}, where tests start and end"
         )
+    if not (np.isfinite(p.risk_weight) and p.risk_weight >= 0):
+        raise ConfigError(f"plan.risk_weight must be a finite number >= 0, got {p.risk_weight}")
     for name, v, allowed in (
         ("plan.fewshot_rule", p.fewshot_rule, ("nll", "mse")),
         ("dp.sampler", d.sampler, ("ddpm", "ddim")),

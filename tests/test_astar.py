@@ -563,3 +563,34 @@ def test_engines_return_the_same_plans_on_many_larger_cases():
     """As above on 1,500 cases of libraries up to 32 actions x 24 control points."""
     seen = check_engines_agree(range(1000, 2500), max_a=32, max_t=24)
     assert seen["reached"] >= 300 and seen["budget"] >= 300, seen
+
+
+def test_action_penalties_steer_the_plan_to_the_actions_that_cost_less(engine):
+    # one action reaches the goal in one 20 cm step; two 10 cm steps of another reach it too
+    lib = np.zeros((2, 1, 3))
+    lib[0, 0] = [0.20, 0.0, 0.0]
+    lib[1, 0] = [0.10, 0.0, 0.0]
+    goal = START + [0.20, 0.0, 0.0]
+    allowed = np.ones(2, bool)
+    plain = plan(lib, allowed, START, goal, EXACT, engine)
+    assert plain.steps == [(0, 1)]
+    # a step of action 0 costs 0.2 m more: two of action 1 (2 x 0.02 action cost) are cheaper
+    risky = plan(lib, allowed, START, goal, params_with(d_max=3, grid=1e-7,
+                 action_penalty=(0.2, 0.0)), engine)  # fmt: skip
+    assert risky.steps == [(1, 1), (1, 1)] and risky.reached
+    assert risky.cost == pytest.approx(0.2 + 2 * BASE.action_cost)
+    # penalties that are the same for every action change nothing
+    even = plan(lib, allowed, START, goal, params_with(d_max=3, grid=1e-7,
+                action_penalty=(0.01, 0.01)), engine)  # fmt: skip
+    assert even.steps == plain.steps
+
+
+def test_action_penalties_are_checked():
+    with pytest.raises(ValueError, match="action_penalty >= 0"):
+        params_with(action_penalty=(0.1, -0.01))
+    with pytest.raises(ValueError, match="action_penalty >= 0"):
+        params_with(action_penalty=(float("nan"),))
+    lib = np.zeros((3, 2, 3))
+    lib[..., 0] = 0.05
+    with pytest.raises(ValueError, match=r"one cost per action symbol \(3\), got 2"):
+        plan(lib, np.ones(3, bool), START, START + 0.1, params_with(action_penalty=(0.1, 0.1)))

@@ -43,6 +43,7 @@ BAD_VALUES = [
     ("--train.split-seed", "-1", "train.split_seed"),
     ("--collect.per-object", str(10**12), "collect.per_object must be at most"),
     ("--collect.objects", "cube cube", "names an object twice"),
+    ("--plan.risk-weight", "-0.5", "plan.risk_weight"),
 ]
 # through the console script in the default run: one per kind of check (the rest are slow there
 # and checked in-process below, where the same config and the same check_config run)

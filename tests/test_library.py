@@ -68,3 +68,22 @@ def test_library_from_a_trained_debug_model(tmp_path, debug_cfg):
         ds.arrays["depth"][tr.splits.train[:1]], ds.arrays["actions"][tr.splits.train[:1]]
     )
     np.testing.assert_allclose(lib.E[zo[0], za[0]], pred[0, 0, :, :3], atol=1e-5)
+
+
+def test_the_spread_in_metres_and_the_penalty_it_gives_each_action():
+    from symjax.library import EffectLibrary, LibraryError, spread_distance
+
+    var = np.ones((2, 3, 7))
+    var[1, 2, :3] = [4.0, 0.0, 0.0]  # std 2 along x only
+    std = np.array([0.03, 0.04, 0.12, 5.0, 5.0, 5.0, 0.5])
+    d = spread_distance(var, std)
+    assert d.shape == (2, 3)
+    assert d[0, 0] == pytest.approx(0.13)  # sqrt(0.03^2 + 0.04^2 + 0.12^2)
+    assert d[1, 2] == pytest.approx(0.06)
+    E = np.zeros((2, 3, 4, 3), np.float32)
+    lib = EffectLibrary(E, np.ones((2, 3), int), 1, d)
+    assert lib.penalty(1, 0.5) == pytest.approx((0.065, 0.065, 0.03))
+    assert lib.penalty(1, 0.0) == ()
+    assert EffectLibrary(E, np.ones((2, 3), int), 1).penalty(1, 1.0) == ()  # spread not known
+    with pytest.raises(LibraryError, match=r"spread must be \[O=2, A=3\]"):
+        EffectLibrary(E, np.ones((2, 3), int), 1, d[:, :2])

@@ -124,6 +124,13 @@ def test_spread_round_trips_through_the_agent_folder(saved, tmp_path):
     out = save_agent(dataclasses.replace(agent, spread=spread), cfg, tmp_path / "agent")
     back = load_agent(out, cfg)
     np.testing.assert_array_equal(back.spread, spread)
+    # the library plans with it in metres (plan.risk_weight); without a spread it has none
+    from symjax.library import spread_distance
+
+    want = spread_distance(spread, back.trained.norm.effect_std)
+    np.testing.assert_array_equal(back.library.spread, want)
+    assert agent.library.spread is None and agent.library.penalty(0, 1.0) == ()
+    assert back.library.penalty(0, 2.0) == pytest.approx(tuple(2.0 * want[0]))
     demos = _demos(cfg)
     m = effect_match(back.trained, demos, [0, 1, 2], spread=back.spread)
     old = effect_match(back.trained, demos, [0, 1, 2])

@@ -23,7 +23,7 @@ from symjax.act.agent_meta import read_agent_meta, seal, verify_files
 from symjax.config import Config, differences
 from symjax.data.dataset import Dataset, load_dataset
 from symjax.io import write_json
-from symjax.library import EffectLibrary, library_from_symbols
+from symjax.library import EffectLibrary, library_from_symbols, spread_distance
 from symjax.models.bottleneck import bits_to_int, int_to_bits
 from symjax.models.cnmp import CNMP, gammas_from_symbols
 from symjax.sim.primitives import PRIMITIVES
@@ -86,6 +86,7 @@ def build_agent(
     zo, za, spread = training_symbols(trained, ds, rows, seed_index)  # once, for all three
     library = library_from_symbols(trained, zo, za, cfg.plan.support_threshold, seed_index)
     library.save(out / "library.npz")
+    library = with_spread(library, spread, trained.norm.effect_std)
     obj, prim = ds.arrays["object"][rows], ds.arrays["primitive"][rows]
     seen = {
         n: int(np.bincount(zo[obj == j]).argmax())
@@ -220,10 +221,19 @@ def load_agent(path: str | Path, cfg: Config | None = None) -> Agent:
         )  # fmt: skip
         library = EffectLibrary.load(path / "library.npz")
         spread = load_spread(path / SPREAD_FILE, library.support.shape)
+        library = with_spread(library, spread, trained.norm.effect_std)
     except (CheckpointError, ValueError) as exc:
         raise AgentError(f"{path}: {exc}") from None
     named = {int(k): v for k, v in meta.get("action_primitives", {}).items()}
     return Agent(trained, library, controller, 0, meta["seen_symbols"], made, named, spread)
+
+
+def with_spread(library: EffectLibrary, var: np.ndarray | None, effect_std) -> EffectLibrary:
+    """The library with its pairs' spread in metres (`library.spread_distance`) from the
+    residual variances var [O, A, 7] (None: as it is)."""
+    if var is None:
+        return library
+    return dataclasses.replace(library, spread=spread_distance(var, effect_std))
 
 
 def action_primitives(z_a: np.ndarray, primitive: np.ndarray) -> dict[int, str]:

@@ -135,6 +135,9 @@ def run_specs(cfg: Config, specs: list[Spec], backend: str = "auto", batching: s
     for k, (s, (tests, rest_z, batches)) in enumerate(zip(specs, made, strict=True)):
         for scene, rows, qpos in batches:
             params = task_params(cfg, tests, scene.half_extent, rest_z)
+            penalty = s.library.penalty(s.z_o, cfg.plan.risk_weight)
+            if penalty:  # the planner prefers the actions its library predicts well
+                params = [dataclasses.replace(p, action_penalty=penalty) for p in params]
             job = Job(scene, None, s.controller, s.library, s.z_o, qpos, tests.goal[rows],
                       [params[i] for i in rows])  # fmt: skip
             jobs.append(job)

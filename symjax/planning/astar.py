@@ -50,7 +50,8 @@ def plan(
 
     A node is a predicted position; its successors are p + library[z_a, t-1] for every allowed
     z_a and min_t <= t <= T (the rows of `domain.transitions`), pruned to the bounds and to
-    moves whose predicted path stays out of the obstacles. A step costs ||Δp|| + action_cost.
+    moves whose predicted path stays out of the obstacles. A step costs ||Δp|| + action_cost, plus
+    its action's `action_penalty` where one is given (>= 0, so the heuristic below still holds).
 
     Heuristic: with gap = max(0, ||p - goal|| - epsilon) and L the longest move, h(p) = gap +
     action_cost * n(p), n(p) = ceil(gap / L) (0 when gap = 0): any path into the goal region

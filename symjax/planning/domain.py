@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
+import math
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,8 @@ class PlanParams:
     # boxes (x0, y0, z0, x1, y1, z1) that the object's predicted path may not enter: a
     # transition (z_a, t) is refused when any of library[z_a, :t] from its node lies inside one
     obstacles: tuple[tuple[float, float, float, float, float, float], ...] = ()
+    # per action symbol, a cost (m) added to each of its steps on top of action_cost; (): none
+    action_penalty: tuple[float, ...] = ()
 
     def __post_init__(self):
         box_ok = all(len(b) == 6 and all(b[k] < b[k + 3] for k in range(3)) for b in self.obstacles)
@@ -46,6 +49,9 @@ class PlanParams:
             "gauge_facets >= 0": self.gauge_facets >= 0,
             "goal_span >= 0": self.goal_span >= 0,
             "an obstacle is (x0, y0, z0, x1, y1, z1) with x0 < x1, y0 < y1, z0 < z1": box_ok,
+            "action_penalty >= 0 and finite (the heuristic is admissible only then)": all(
+                math.isfinite(x) and x >= 0 for x in self.action_penalty
+            ),
         }
         for name in ("bounds_x", "bounds_y", "bounds_z"):
             checks[f"{name} low < high"] = getattr(self, name)[0] < getattr(self, name)[1]
@@ -88,7 +94,7 @@ class PlanResult:
     positions: np.ndarray
     reached: bool
     distance: float  # from positions[-1] to the goal (its segment when goal_span > 0), m
-    cost: float  # sum over steps of ||Δp|| + action_cost
+    cost: float  # sum over steps of ||Δp|| + action_cost (+ the step's action_penalty)
     expansions: int
     message: str
 
@@ -161,7 +167,7 @@ def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
     where = arr.__array_interface__["data"][0] if arr.dtype.kind == "f" else None
     mask = np.asarray(allowed)
     key = (where, arr.shape, arr.strides, arr.dtype.str, mask.tobytes(), mask.dtype.str)
-    key += (params.min_t, params.grid, params.action_cost)
+    key += (params.min_t, params.grid, params.action_cost, params.action_penalty)
     hit = _TRANSITIONS.get(key) if where is not None else None
     if hit is not None and np.array_equal(hit[0], arr):
         return hit[1]
@@ -181,6 +187,13 @@ def transitions(library: Any, allowed: Any, params: PlanParams) -> Transitions:
     ts = np.arange(params.min_t, T + 1)
     effects = lib[actions][:, params.min_t - 1 :, :].reshape(-1, 3)
     cost = np.linalg.norm(effects, axis=1) + params.action_cost
+    if params.action_penalty:
+        if len(params.action_penalty) != A:
+            raise ValueError(
+                f"action_penalty must hold one cost per action symbol ({A}), got "
+                f"{len(params.action_penalty)}"
+            )
+        cost = cost + np.repeat(np.asarray(params.action_penalty)[actions], len(ts))
     # one row per cell round(e / (grid / 2)), the cheapest (ties: the first): two merged moves
     # end within half a closed-set cell of each other per axis, so the search loses nothing it
     # could tell apart (partial executions a few mm apart, actions with the same effect)
