@@ -86,6 +86,9 @@ class TrainConfig:
     # paper's loss alone); symjax.train.losses.code_usage_entropy
     usage_weight: float = 0.0
     usage_stage2: float = 1.0  # the usage weight's multiplier in stage 2 (0: stage 1 only)
+    # stage 1 trains the object encoder too (the paper); False: the object encoder learns from
+    # stage 2 on, from every effect channel, and stage 1 shapes the action codes alone
+    stage1_objects: bool = True
     # weight of the force and contact channels against the position channels in stage 2's loss
     # (1: the paper's Eq. 4, every channel alike)
     stage2_force_weight: float = 1.0

@@ -103,6 +103,41 @@ def test_jitted_train_step_lowers_the_loss_on_a_fixed_batch(debug_cfg, fully_con
     assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
 
 
+@pytest.mark.parametrize("usage_weight", [0.0, 0.3])
+def test_a_step_that_does_not_train_objects_leaves_the_object_encoder_as_it_is(
+    debug_cfg, usage_weight
+):
+    T = debug_cfg.sim.T
+    model = EffectNet(debug_cfg.model, T, False, nnx.Rngs(0))
+    graphdef, params, rest = nnx.split(model, nnx.Param, ...)
+    tx = optax.adam(3e-3)
+    rng = np.random.default_rng(0)
+    data = {
+        "depth": jnp.asarray(rng.uniform(0.4, 0.5, (8, 64, 64)), jnp.float32),
+        "actions": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
+        "effects": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
+    }
+    idx, ones = jnp.arange(8), jnp.ones(debug_cfg.model.s_a)
+    moved = {}
+    for train_objects in (True, False):
+        step = jax.jit(make_step_fn(graphdef, tx, None, usage_weight, train_objects))
+        p, o = params, tx.init(params)
+        for i in range(3):
+            p, o, _ = step(p, o, rest, data, idx, jax.random.key(i), ones, jnp.ones(7))
+        moved[train_objects] = {
+            part: max(
+                float(jnp.abs(a - b).max())
+                for a, b in zip(
+                    jax.tree.leaves(p[part]), jax.tree.leaves(params[part]), strict=True
+                )
+            )
+            for part in ("object_encoder", "action_encoder", "decoder")
+        }
+    assert moved[True]["object_encoder"] > 0
+    assert moved[False]["object_encoder"] == 0.0  # exactly: Adam of zero gradients moves nothing
+    assert moved[False]["action_encoder"] > 0 and moved[False]["decoder"] > 0
+
+
 def test_scan_epoch_equals_the_same_steps(debug_cfg):
     from symjax.train.loop import make_epoch_runner
 

@@ -57,7 +57,14 @@ def stopped(cfg: Config, since_best: np.ndarray) -> bool:
 
 
 def make_epoch_runner(
-    graphdef, tx, batch_size: int, n: int, mode: str, mesh=None, usage_weight: float = 0.0
+    graphdef,
+    tx,
+    batch_size: int,
+    n: int,
+    mode: str,
+    mesh=None,
+    usage_weight: float = 0.0,
+    train_objects: bool = True,
 ):
     """epoch(params, opt_state, rest, data, keys [S], action_mask, channel_mask) over S seeds at
     once; "scan": one jitted lax.scan; "loop": the same steps, each jitted, from Python. Same
@@ -65,14 +72,14 @@ def make_epoch_runner(
     if mode == "scan":
         return jax.jit(
             jax.vmap(
-                make_epoch_fn(graphdef, tx, batch_size, mesh, usage_weight),
+                make_epoch_fn(graphdef, tx, batch_size, mesh, usage_weight, train_objects),
                 in_axes=(0, 0, None, None, 0, None, None),
             ),
             donate_argnums=(0, 1),
         )
     plan = jax.jit(jax.vmap(lambda k: epoch_plan(k, n, batch_size)))
     one = jax.vmap(
-        make_step_fn(graphdef, tx, mesh, usage_weight),
+        make_step_fn(graphdef, tx, mesh, usage_weight, train_objects),
         in_axes=(0, 0, None, None, 0, 0, None, None),
     )
 
@@ -185,15 +192,15 @@ def train_variant(
 
     mode = resolve_epoch_mode(cfg.train.epoch_mode)
     weights = {1: cfg.train.usage_weight, 2: cfg.train.usage_weight * cfg.train.usage_stage2}
-    runners = {}  # per usage weight, built when a stage first needs it
+    runners = {}  # per (usage weight, object encoder trained), built when a stage first needs it
 
     def epoch_fn(stage, *args):
-        w = weights[stage]
-        if w not in runners:
-            runners[w] = make_epoch_runner(
-                graphdef, tx, cfg.train.batch_size, len(splits.train), mode, mesh, w
+        key = (weights[stage], stage == 2 or cfg.train.stage1_objects)
+        if key not in runners:
+            runners[key] = make_epoch_runner(
+                graphdef, tx, cfg.train.batch_size, len(splits.train), mode, mesh, *key
             )
-        return runners[w](*args)
+        return runners[key](*args)
 
     predict = jax.jit(jax.vmap(make_predict_fn(graphdef), in_axes=(0, None, None, None)))
     full_mask = jnp.array(ALL_CHANNELS)

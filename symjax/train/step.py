@@ -44,6 +44,7 @@ def make_step_fn(
     tx: optax.GradientTransformation,
     mesh: Mesh | None = None,
     usage_weight: float = 0.0,
+    train_objects: bool = True,
 ):
     """-> step(params, opt_state, rest, data, idx, key, action_mask, channel_mask)
     -> (params, opt_state, loss): one Adam step on rows idx of the device-resident `data`
@@ -53,11 +54,16 @@ def make_step_fn(
 
     usage_weight > 0 subtracts that multiple of the code-usage entropy of both bottlenecks (the
     action bits the stage uses only) from the loss: a bottleneck that puts every sample on a few
-    codes pays for it. The returned loss is the effect loss alone."""
+    codes pays for it. The returned loss is the effect loss alone.
+
+    train_objects False: no gradient reaches the object encoder (its logits are held constant),
+    so Adam leaves it where it is."""
 
     def loss_fn(params, rest, batch, key, action_mask, channel_mask):
         model = nnx.merge(graphdef, params, rest)
         logits = model.logits(batch["depth"], batch["actions"])
+        if not train_objects:
+            logits = (jax.lax.stop_gradient(logits[0]), logits[1])
         z_o, z_a = model.symbols(batch["depth"], batch["actions"], key, logits)
         pred = model.decode(z_o, z_a, action_mask)
         loss = effect_loss(pred, batch["effects"], channel_mask)
@@ -82,11 +88,12 @@ def make_epoch_fn(
     batch_size: int,
     mesh: Mesh | None = None,
     usage_weight: float = 0.0,
+    train_objects: bool = True,
 ):
     """-> epoch(params, opt_state, rest, data, key, action_mask, channel_mask)
     -> (params, opt_state, losses [n_batches]): the whole epoch as one lax.scan over `step`.
     The caller jits (donating params and opt_state) and vmaps over seeds."""
-    step = make_step_fn(graphdef, tx, mesh, usage_weight)
+    step = make_step_fn(graphdef, tx, mesh, usage_weight, train_objects)
 
     def epoch(params, opt_state, rest, data, key, action_mask, channel_mask):
         idx, keys = epoch_plan(key, data["effects"].shape[0], batch_size)
