@@ -296,7 +296,8 @@ def _quick() -> Config:
         # a fifth of the paper's interactions: 1000 imagined demonstrations per object give the
         # CNMP starts all over the workspace for every symbol (train/imagined.py)
         cnmp=CnmpConfig(epochs=100, checkpoint_every=50, imagined=1000),
-        plan=PlanConfig(tests_per_object=100, runs=1, max_expansions=1000),
+        # A* weighs each action's spread: plans favour the action codes the library predicts well
+        plan=PlanConfig(tests_per_object=100, runs=1, max_expansions=1000, risk_weight=1.0),
         # 0.85M parameters, ~70 ms per step at batch 32 on a 2-core CPU: the U-Net's width buys
         # more per step than the image encoder's (a (16, 32, 64) U-Net behind a 4-stage trunk,
         # same step time: validation loss 0.29 against 0.07 after 1000 steps)

@@ -151,3 +151,36 @@ def test_bench_stages_refuses_a_dataset_of_other_settings(debug_cfg):
     other = dict(d["sim"], timestep=0.001)
     with pytest.raises(BenchError, match="other sim settings"):
         _same_data(debug_cfg, {"config": {"sim": other, "collect": d["collect"]}}, "ds")
+
+
+def test_the_risk_weight_reaches_every_tests_planner_as_its_librarys_penalty(
+    small_agent, monkeypatch
+):
+    from symjax.act import run_tasks
+    from symjax.library import EffectLibrary
+
+    cfg, _, agent = small_agent
+    n_o, n_a = agent.library.support.shape
+    spread = np.linspace(0.01, 0.1, n_o * n_a).reshape(n_o, n_a).astype(np.float32)
+    library = dataclasses.replace(agent.library, spread=spread)
+    seen = []
+
+    class Caught(Exception):
+        pass
+
+    def catch(cfg, jobs, *args, **kwargs):
+        seen.extend(jobs)
+        raise Caught
+
+    monkeypatch.setattr(run_tasks, "execute_jobs", catch)
+    for weight in (0.0, 2.0):
+        seen.clear()
+        plan = dataclasses.replace(cfg.plan, risk_weight=weight)
+        spec = run_tasks.Spec(2, "cube", 1, library, agent.controller, 3, seed=0)
+        with pytest.raises(Caught):
+            run_tasks.run_specs(dataclasses.replace(cfg, plan=plan), [spec], "cpu")
+        want = () if weight == 0 else tuple(float(2.0 * s) for s in spread[1])
+        assert seen and all(p.action_penalty == want for job in seen for p in job.params)
+        assert all(p.obstacles for job in seen for p in job.params)  # Task 2's settings kept
+    unknown = EffectLibrary(library.E, library.support, library.threshold)  # no spread
+    assert unknown.penalty(1, 2.0) == ()
