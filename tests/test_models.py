@@ -81,6 +81,16 @@ def test_effect_loss_and_position_error_by_hand():
     assert float(position_error_cm(pred, target)) == pytest.approx(1.0)
 
 
+def _random_batch(T: int, n: int) -> dict:
+    """n rows of standardised-looking training data (depth, actions, effects), seed 0."""
+    rng = np.random.default_rng(0)
+    return {
+        "depth": jnp.asarray(rng.uniform(0.4, 0.5, (n, 64, 64)), jnp.float32),
+        "actions": jnp.asarray(rng.normal(size=(n, T, 7)), jnp.float32),
+        "effects": jnp.asarray(rng.normal(size=(n, T, 7)), jnp.float32),
+    }
+
+
 @pytest.mark.parametrize("fully_connected", [False, True])
 def test_jitted_train_step_lowers_the_loss_on_a_fixed_batch(debug_cfg, fully_connected):
     T = debug_cfg.sim.T
@@ -88,12 +98,7 @@ def test_jitted_train_step_lowers_the_loss_on_a_fixed_batch(debug_cfg, fully_con
     graphdef, params, rest = nnx.split(model, nnx.Param, ...)
     tx = optax.adam(3e-3)
     opt = tx.init(params)
-    rng = np.random.default_rng(0)
-    data = {
-        "depth": jnp.asarray(rng.uniform(0.4, 0.5, (8, 64, 64)), jnp.float32),
-        "actions": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
-        "effects": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
-    }
+    data = _random_batch(T, 8)
     step = jax.jit(make_step_fn(graphdef, tx), donate_argnums=(0, 1))
     idx, ones = jnp.arange(8), jnp.ones(debug_cfg.model.s_a)
     losses = []
@@ -111,12 +116,7 @@ def test_a_step_that_does_not_train_objects_leaves_the_object_encoder_as_it_is(
     model = EffectNet(debug_cfg.model, T, False, nnx.Rngs(0))
     graphdef, params, rest = nnx.split(model, nnx.Param, ...)
     tx = optax.adam(3e-3)
-    rng = np.random.default_rng(0)
-    data = {
-        "depth": jnp.asarray(rng.uniform(0.4, 0.5, (8, 64, 64)), jnp.float32),
-        "actions": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
-        "effects": jnp.asarray(rng.normal(size=(8, T, 7)), jnp.float32),
-    }
+    data = _random_batch(T, 8)
     idx, ones = jnp.arange(8), jnp.ones(debug_cfg.model.s_a)
     moved = {}
     for train_objects in (True, False):
@@ -145,12 +145,7 @@ def test_scan_epoch_equals_the_same_steps(debug_cfg):
     model = EffectNet(debug_cfg.model, T, False, nnx.Rngs(0))
     graphdef, params, rest = nnx.split(model, nnx.Param, ...)
     tx = optax.adam(1e-3)
-    rng = np.random.default_rng(0)
-    data = {
-        "depth": jnp.asarray(rng.uniform(0.4, 0.5, (12, 64, 64)), jnp.float32),
-        "actions": jnp.asarray(rng.normal(size=(12, T, 7)), jnp.float32),
-        "effects": jnp.asarray(rng.normal(size=(12, T, 7)), jnp.float32),
-    }
+    data = _random_batch(T, 12)
     stack = lambda t: jax.tree.map(lambda x: jnp.stack([x, x]), t)  # noqa: E731
     keys = jnp.stack([jax.random.key(0), jax.random.key(1)])
     args = (rest, data, keys, jnp.ones(debug_cfg.model.s_a), jnp.ones(7))

@@ -19,7 +19,6 @@ A finished stage is recorded in stages.json with its wall time and is not run ag
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -65,14 +64,13 @@ def world_identity(cfg: Config) -> dict:
     """What every stage's numbers depend on outside the config: the sha256 of each MJCF file
     the run simulates (world, arm, seen and novel objects, the stacking target) and the version
     of the exploration tool paths."""
-    from symjax.sim.objects import MJCF_DIR
+    from symjax.sim.objects import MJCF_DIR, ObjectSpec
     from symjax.sim.primitives import VERSION
     from symjax.sim.scene import file_hashes
 
-    files = file_hashes(tuple(cfg.collect.objects) + tuple(cfg.plan.novel_objects))
-    target = (MJCF_DIR / "objects" / "target.xml").read_bytes()
-    files["object:target"] = hashlib.sha256(target).hexdigest()
-    return {"files": files, "primitives": VERSION}
+    target = ObjectSpec("target", MJCF_DIR / "objects" / "target.xml")
+    objects = (*cfg.collect.objects, *cfg.plan.novel_objects, target)
+    return {"files": file_hashes(objects), "primitives": VERSION}
 
 
 def _check_world(cfg: Config, out: Path) -> None:
