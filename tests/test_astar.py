@@ -254,6 +254,33 @@ def test_obstacles_are_gone_around_and_their_plans_never_enter_them(engine):
         params_with(obstacles=((1.0, 0.0, 0.0, 0.5, 1.0, 1.0),))
 
 
+def test_a_start_inside_an_obstacle_may_leave_it_but_not_come_back(engine):
+    # an object beside the target, inside its clearance: the moves out of the box stay
+    # possible (once, every move was refused from such a start and the test ended there)
+    T = 10
+    lib = np.zeros((3, T, 3))
+    ramp = np.linspace(0.02, 0.2, T)[:, None]
+    lib[0] = ramp * [1.0, 0.0, 0.0]  # 20 cm along +x: out of the box
+    xs = [0.02, 0.04, 0.06, 0.08, 0.10, 0.08, 0.05, 0.02, 0.0, -0.02]
+    lib[1, :, 0] = xs  # out of the box and back in
+    lib[2] = ramp / 4 * [0.0, 1.0, 0.0]  # 5 cm along +y: stays inside
+    box = tuple(START - [0.03, 0.1, 0.1]) + tuple(START + [0.03, 0.1, 0.1])
+    params = params_with(epsilon=0.005, obstacles=(box,))
+    out = plan(lib, np.ones(3, bool), START, START + lib[0, -1], params, engine=engine)
+    assert out.reached and out.steps == [(0, T)]
+    inside = plan(lib, np.ones(3, bool), START, START + lib[2, -1], params, engine=engine)
+    assert inside.reached and [a for a, _ in inside.steps] == [2]
+    tr_free = plan(lib, np.array([False, True, False]), START, START + lib[1, -1],
+                   params_with(epsilon=0.005, d_max=1), engine=engine)  # fmt: skip
+    assert tr_free.reached  # without the box the out-and-back move reaches its end
+    tr_box = plan(lib, np.array([False, True, False]), START, START + lib[1, -1],
+                  params_with(epsilon=0.005, d_max=1, obstacles=(box,)), engine=engine)  # fmt: skip
+    assert not tr_box.reached  # with it, coming back in is refused
+    for res in (out, inside):
+        ref = brute_force(lib, np.ones(3, bool), START, res.positions[-1], params)
+        assert ref.reached and ref.cost == pytest.approx(res.cost, abs=1e-9)
+
+
 def test_obstacle_plans_match_brute_force_on_random_libraries(engine):
     rng = np.random.default_rng(7)
     for _ in range(12):

@@ -182,5 +182,11 @@ def test_the_risk_weight_reaches_every_tests_planner_as_its_librarys_penalty(
         want = () if weight == 0 else tuple(float(2.0 * s) for s in spread[1])
         assert seen and all(p.action_penalty == want for job in seen for p in job.params)
         assert all(p.obstacles for job in seen for p in job.params)  # Task 2's settings kept
+        # a Task 2 test stops once its object rests on its target: the success rule
+        for job in seen:
+            on = np.column_stack([[p.obstacles[0][0] + p.obstacles[0][3] for p in job.params],
+                                  [p.obstacles[0][1] + p.obstacles[0][4] for p in job.params],
+                                  job.goals[:, 2] - 0.055]) / [2, 2, 1]  # fmt: skip
+            assert job.stop(on).all() and not job.stop(on + [0.1, 0.0, 0.0]).any()
     unknown = EffectLibrary(library.E, library.support, library.threshold)  # no spread
     assert unknown.penalty(1, 2.0) == ()

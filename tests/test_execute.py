@@ -63,6 +63,37 @@ def test_drift_above_delta_triggers_a_replan(debug_cfg):
     np.testing.assert_allclose(ep.positions[1][0] - ep.positions[0][0], 0.10)
 
 
+def test_a_test_at_its_tasks_end_state_executes_nothing_more(debug_cfg):
+    from symjax.act.execute import Job, execute_jobs
+    from symjax.act.records import episode_records
+
+    scene = build_scene("cube")
+    E = np.zeros((1, 1, 5, 3), np.float32)
+    E[0, 0, :, 0] = np.linspace(0.02, 0.10, 5)  # +10 cm in x, as the stand-in engine moves it
+    lib = EffectLibrary(E, np.full((1, 1), 10), threshold=1)
+    cfg = dataclasses.replace(debug_cfg, sim=dataclasses.replace(debug_cfg.sim, epilogue_points=3))
+    start = np.stack([scene.home_qpos([0.5, 0.0]), scene.home_qpos([0.5, 0.1])])
+    goals = np.array([[0.7, 0.0, scene.rest_z], [0.7, 0.1, scene.rest_z]])
+
+    def run(stop):
+        job = Job(scene, PushAlongX(scene), HomeController(), lib, 0, start, goals, stop=stop)
+        return execute_jobs(cfg, [job])[0]
+
+    free = run(None)
+    assert [len(ep.executed) for ep in free] == [2, 2] and all(ep.stopped is None for ep in free)
+    # the first test counts as done once its object has passed x = 0.55 m
+    done = run(lambda pos: (pos[:, 0] > 0.55) & (pos[:, 1] < 0.05))
+    assert [len(ep.executed) for ep in done] == [1, 2] and [ep.stopped for ep in done] == [1, None]
+    assert done[0].replans == 0 and len(done[0].plan.steps) == 2  # its plan is kept as made
+    res = {"tests": None, "task": 1, "object": "cube", "episodes": done,
+           "errors_cm": np.zeros(2)}  # fmt: skip
+    from symjax.act.tasks import Tests
+
+    res["tests"] = Tests(1, start[:, :2], goals, np.zeros((2, 2)), np.zeros(2))
+    recs = episode_records(res, 0)
+    assert recs[0]["stopped_after_step"] == 1 and "stopped_after_step" not in recs[1]
+
+
 def test_task1_episode_end_to_end_cpu(debug_run):
     from symjax.act.run_tasks import object_symbol, run_task
 

@@ -43,6 +43,7 @@ class Episode:
     # [T + epilogue, 7] (the arm at home, the object where the previous step left it)
     start_qpos: list = dataclasses.field(default_factory=list)
     ctrls: list = dataclasses.field(default_factory=list)
+    stopped: int | None = None  # steps executed when it stopped at the task's end state
 
     @property
     def final(self) -> np.ndarray:
@@ -109,7 +110,9 @@ class Controller(Protocol):
 class Job:
     """A batch of tests for `execute_jobs`: rows start_qpos [B, nq] / goals [B, 3] on `scene`,
     scene `which` of `engine`, planned with object symbol z_o over `library` and executed by
-    `controller`; params: per test, the planner's settings (default: cfg.plan's for all)."""
+    `controller`; params: per test, the planner's settings (default: cfg.plan's for all);
+    stop: positions [B, 3] -> [B] bool, which tests have reached the task's end state (Task 2:
+    the object rests on its target) and execute nothing more, as the simulator ceiling's."""
 
     scene: Scene
     engine: CpuEngine | MjxEngine | None
@@ -120,6 +123,7 @@ class Job:
     goals: np.ndarray
     params: list | None = None
     which: int = 0
+    stop: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 # Rows of the partial execution per call when jobs step together. XLA's vmapped epilogue IK
@@ -188,7 +192,11 @@ def execute_jobs(
     for k in range(cfg.plan.d_max):
         for j, eps in enumerate(episodes):  # drift check, then replan with the depth that is left
             E, allowed, per_test = plans[j]
+            halt = _at_end(jobs[j], eps) if k > 0 else np.zeros(len(eps), bool)
             for b, ep in enumerate(eps):
+                if halt[b] and ep.next_step() is not None:  # done: nothing more to execute
+                    ep.stopped, ep.cursor = k, len(ep.plan.steps)
+                    continue
                 if (
                     k > 0
                     and ep.next_step() is not None
@@ -213,6 +221,13 @@ def execute_jobs(
             _step_physics(jobs, engine_jobs, episodes, qpos, steps, ctrl, idle)
     tell(everyone)  # the depth ran out for those still going
     return episodes
+
+
+def _at_end(job: Job, eps: list[Episode]) -> np.ndarray:
+    """[B] bool: which of the job's tests have reached the task's end state (job.stop)."""
+    if job.stop is None or not eps:
+        return np.zeros(len(eps), bool)
+    return np.asarray(job.stop(np.stack([ep.final for ep in eps])), bool)
 
 
 def _by_identity(items, key) -> list[list]:

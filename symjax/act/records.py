@@ -4,7 +4,9 @@ One JSON object per test (a line of the stage's `*tests.jsonl`, docs/experiments
 object, method, run, test (its index in the run's seeded set: `symjax plan --test K --run R`
 replays it), start, goal, target (Task 2), the object symbol, every plan with the drift that
 caused it, each executed step (z_a, t) with the position the library predicted and the one
-measured, the final position and the score (Task 1 error in cm, Task 2 stacked or not).
+measured, the step after which it stopped with its task done (Task 2: resting on the target)
+where that came before its plan's end, the final position and the score (Task 1 error in cm,
+Task 2 stacked or not).
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ def episode_records(result: dict, run: int) -> list[dict]:
             }
             for i, (z, t) in enumerate(executed)
         ]
+        if getattr(ep, "stopped", None) is not None:  # the task's end state reached early
+            rec["stopped_after_step"] = int(ep.stopped)
         rec["final"] = _xyz(ep.final)
         if task == 1:
             rec["error_cm"] = round(float(result["errors_cm"][k]), 3)

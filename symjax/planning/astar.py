@@ -246,6 +246,8 @@ def closest_plan(
         reason = "d_max = 0 allows no action"
     elif generated == 0:
         reason = "every allowed action leaves the planning bounds from the start"
+        if len(params.boxes):
+            reason = "every allowed action leaves the planning bounds or enters an obstacle"
     else:
         reason = (
             f"no plan of at most {params.d_max} steps within the bounds gets within "

@@ -34,21 +34,35 @@ def _insert(hf_: np.ndarray, hi_: np.ndarray, k: int, v: float, j: int) -> int:
 @_inline
 def _clear_moves(okm, first, px, py, pz, paths, row_a, row_t, boxes):
     """okm [M] = whether row m's path (paths[row_a[m], :row_t[m]] from (px, py, pz)) stays out
-    of every box [b, 6]; first [A] is scratch (the first control point inside a box)."""
-    A, T = paths.shape[0], paths.shape[1]
+    of every box [b, 6] it has been outside of (the node counts as the path's point before its
+    first: a path that starts in a box may stay in it or leave, not come back); first [A] is
+    scratch (the first control point that enters a box)."""
+    A, T, B = paths.shape[0], paths.shape[1], boxes.shape[0]
+    out0 = np.empty(B, np.bool_)
+    for b in range(B):
+        out0[b] = not (
+            boxes[b, 0] <= px <= boxes[b, 3]
+            and boxes[b, 1] <= py <= boxes[b, 4]
+            and boxes[b, 2] <= pz <= boxes[b, 5]
+        )
+    been_out = np.empty(B, np.bool_)
     for a in range(A):
         first[a] = T
+        been_out[:] = out0
         for k in range(T):
             x, y, z = px + paths[a, k, 0], py + paths[a, k, 1], pz + paths[a, k, 2]
             hit = False
-            for b in range(boxes.shape[0]):
+            for b in range(B):
                 if (
                     boxes[b, 0] <= x <= boxes[b, 3]
                     and boxes[b, 1] <= y <= boxes[b, 4]
                     and boxes[b, 2] <= z <= boxes[b, 5]
                 ):
-                    hit = True
-                    break
+                    if been_out[b]:
+                        hit = True
+                        break
+                else:
+                    been_out[b] = True
             if hit:
                 first[a] = k
                 break

@@ -218,13 +218,21 @@ _TRANSITIONS: dict = {}  # key -> (the library's values, its Transitions)
 
 
 def blocked(tr: Transitions, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Which transitions [n, M] would carry an object at points [n, 3] through one of boxes
-    [b, 6]: row m's path is paths[action[m], :t[m]], blocked from the first point in a box."""
+    """Which transitions [n, M] would carry an object at points [n, 3] into one of boxes [b, 6]:
+    row m's path is paths[action[m], :t[m]], blocked from the first point that lies in a box
+    the path (the node itself before it) has been outside of. An object that starts in a box
+    (beside the target, inside its clearance) may move within it and out; never back in."""
     A, T, _ = tr.paths.shape
     pts = points[:, None, None, :] + tr.paths[None]  # [n, A, T, 3]
     hit = np.zeros(pts.shape[:3], bool)
     for box in boxes:
-        hit |= np.all((pts >= box[:3]) & (pts <= box[3:]), axis=-1)
+        inb = np.all((pts >= box[:3]) & (pts <= box[3:]), axis=-1)  # [n, A, T]
+        out0 = ~np.all((points >= box[:3]) & (points <= box[3:]), axis=-1)  # [n]
+        left = np.logical_or.accumulate(~inb, axis=2)  # outside at or before point k
+        been_out = out0[:, None, None] | np.concatenate(
+            [np.zeros(inb.shape[:2] + (1,), bool), left[:, :, :-1]], axis=2
+        )
+        hit |= inb & been_out
     first = np.where(hit.any(axis=2), hit.argmax(axis=2), T)  # [n, A]
     return tr.t[None, :] > first[:, tr.action]
 
