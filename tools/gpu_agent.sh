@@ -15,9 +15,11 @@ log() { echo "$(( $(date +%s) - T0 )) s: $*" | tee -a "$OUT/log.txt"; }
 RESERVE=${RESERVE:-100}
 # VARIANTS="ours" trains only `ours` (all seeds) and builds its agent with `symjax cnmp` instead
 VARIANTS=${VARIANTS:-ours single_stage fully_connected}
+# each trainer holds its own folder (a run folder takes one process at a time); the variants are
+# moved under RUN/train afterwards, where `reproduce --stages train` finds them finished
 for v in $VARIANTS; do
   timeout "$(($(left) - RESERVE))" python3 -m symjax.cli train --preset "$PRESET" --data "$RUN/data" \
-    --out "$RUN/train" --variant $v --quiet "$@" >"$OUT/train_$v.txt" 2>&1 &
+    --out "$RUN/train_$v" --variant $v --quiet "$@" >"$OUT/train_$v.txt" 2>&1 &
 done
 # PAPER_LOSS=1: `ours` once more under the paper's loss alone (no code-usage term, no early stop)
 if [ -n "${PAPER_LOSS:-}" ]; then
@@ -26,6 +28,12 @@ if [ -n "${PAPER_LOSS:-}" ]; then
     --quiet "$@" >"$OUT/train_paper_loss.txt" 2>&1 &
 fi
 wait
+mkdir -p "$RUN/train"
+for v in $VARIANTS; do
+  if [ -d "$RUN/train_$v/$v" ] && [ ! -e "$RUN/train/$v" ]; then
+    mv "$RUN/train_$v/$v" "$RUN/train/$v" && rm -rf "$RUN/train_$v"
+  fi
+done
 log "variants trained"
 if [ "$VARIANTS" = "ours single_stage fully_connected" ]; then
   timeout "$(left)" python3 -m symjax.cli reproduce --preset "$PRESET" --out "$RUN" \

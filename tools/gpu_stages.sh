@@ -16,7 +16,8 @@ for s in $STAGES; do
   [ "$left" -gt 10 ] || break
   timeout "$left" python3 -m symjax.cli reproduce --preset "$PRESET" --out "$RUN" --backend cpu \
     --stages "$s" --quiet "$@" >"$OUT/stage_$s.txt" 2>&1
-  echo "$(( $(date +%s) - T0 )) s: $s exit $?" | tee -a "$OUT/log.txt"
+  rc=$?  # before anything else runs: 124 is a stage cut off by the budget
+  echo "$(( $(date +%s) - T0 )) s: $s exit $rc" | tee -a "$OUT/log.txt"
 done
 tar czf "$OUT/stages.tar.gz" --exclude="$RUN/data" --exclude=ckpt --exclude=.symjax.lock "$RUN"
 echo "$(( $(date +%s) - T0 )) s: packed $(du -h "$OUT/stages.tar.gz" | cut -f1)" >>"$OUT/log.txt"
