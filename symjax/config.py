@@ -338,7 +338,7 @@ def _paper() -> Config:
         ),
         # ResNet-18 (11.2M) and a (256, 512, 1024) U-Net (64.2M): 257 GFLOP and 33 GB of HLO
         # traffic per step at batch 64 (XLA's cost analysis); at the 30 TFLOP/s and 2 TB/s an
-        # H100 reached on the 250M-parameter horizon-50 U-Net of results/paper/baseline (1358
+        # H100 reached on an earlier 250M-parameter horizon-50 U-Net of this baseline (1358
         # GFLOP, 45 ms a step), 9-16 ms a step: 15k steps (5 passes over the 180k training
         # windows) in 2.5-4 min. DDIM x 16: 7 samples per execution
         dp=DiffusionConfig(
