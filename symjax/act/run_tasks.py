@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -123,12 +124,6 @@ class Spec:
 BATCHING = ("stage", "scene")
 
 
-def _on_target(tests, rest_z: float):
-    """Task 2's end state for execute_jobs' Job.stop: positions [B, 3] of these tests' objects
-    -> [B] bool, resting on top of their targets (the success rule, `tasks.stacked`)."""
-    return lambda pos: stacked(pos, tests, rest_z)
-
-
 def run_specs(cfg: Config, specs: list[Spec], backend: str = "auto", batching: str = "stage"):
     """Every spec's tests -> one run_task result per spec. batching "stage": all of them step
     together (one execute_jobs call; the scenes of one state layout share a cached engine);
@@ -144,7 +139,9 @@ def run_specs(cfg: Config, specs: list[Spec], backend: str = "auto", batching: s
             penalty = s.library.penalty(s.z_o, cfg.plan.risk_weight)
             if penalty:  # the planner prefers the actions its library predicts well
                 params = [dataclasses.replace(p, action_penalty=penalty) for p in params]
-            stop = _on_target(tests.take(rows), rest_z) if s.task == 2 else None
+            # Task 2's end state, the success rule: the object rests on its target
+            stop = (functools.partial(stacked, tests=tests.take(rows), rest_z=rest_z)
+                    if s.task == 2 else None)  # fmt: skip
             job = Job(scene, None, s.controller, s.library, s.z_o, qpos, tests.goal[rows],
                       [params[i] for i in rows], stop=stop)  # fmt: skip
             jobs.append(job)

@@ -245,9 +245,9 @@ def closest_plan(
     elif params.d_max == 0:
         reason = "d_max = 0 allows no action"
     elif generated == 0:
-        reason = "every allowed action leaves the planning bounds from the start"
-        if len(params.boxes):
-            reason = "every allowed action leaves the planning bounds or enters an obstacle"
+        reason = "every allowed action leaves the planning bounds " + (
+            "or enters an obstacle" if len(params.boxes) else "from the start"
+        )
     else:
         reason = (
             f"no plan of at most {params.d_max} steps within the bounds gets within "

@@ -32,6 +32,16 @@ def _insert(hf_: np.ndarray, hi_: np.ndarray, k: int, v: float, j: int) -> int:
 
 
 @_inline
+def _in_box(boxes, b: int, x: float, y: float, z: float) -> bool:
+    """Whether (x, y, z) lies in box b of boxes [B, 6] (edges included)."""
+    return (
+        boxes[b, 0] <= x <= boxes[b, 3]
+        and boxes[b, 1] <= y <= boxes[b, 4]
+        and boxes[b, 2] <= z <= boxes[b, 5]
+    )
+
+
+@_inline
 def _clear_moves(okm, first, px, py, pz, paths, row_a, row_t, boxes):
     """okm [M] = whether row m's path (paths[row_a[m], :row_t[m]] from (px, py, pz)) stays out
     of every box [b, 6] it has been outside of (the node counts as the path's point before its
@@ -40,11 +50,7 @@ def _clear_moves(okm, first, px, py, pz, paths, row_a, row_t, boxes):
     A, T, B = paths.shape[0], paths.shape[1], boxes.shape[0]
     out0 = np.empty(B, np.bool_)
     for b in range(B):
-        out0[b] = not (
-            boxes[b, 0] <= px <= boxes[b, 3]
-            and boxes[b, 1] <= py <= boxes[b, 4]
-            and boxes[b, 2] <= pz <= boxes[b, 5]
-        )
+        out0[b] = not _in_box(boxes, b, px, py, pz)
     been_out = np.empty(B, np.bool_)
     for a in range(A):
         first[a] = T
@@ -53,11 +59,7 @@ def _clear_moves(okm, first, px, py, pz, paths, row_a, row_t, boxes):
             x, y, z = px + paths[a, k, 0], py + paths[a, k, 1], pz + paths[a, k, 2]
             hit = False
             for b in range(B):
-                if (
-                    boxes[b, 0] <= x <= boxes[b, 3]
-                    and boxes[b, 1] <= y <= boxes[b, 4]
-                    and boxes[b, 2] <= z <= boxes[b, 5]
-                ):
+                if _in_box(boxes, b, x, y, z):
                     if been_out[b]:
                         hit = True
                         break
